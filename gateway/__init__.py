@@ -1,0 +1,1 @@
+"""The measurement-cell gateway: state machines, transports, metrology, storage and the CLI."""
