@@ -1,0 +1,157 @@
+"""Modbus TCP remote I/O backend: the gateway is a Modbus client of an I/O module.
+
+Map (the same as a plain remote I/O coupler; see gateway/io/lines.py):
+
+    discrete inputs 0..4   DIG IN 1, DIG IN 2, DIG IN 3, HALT, WATCHDOG   (FC 2, polled)
+    coils 0..3             DIG OUT 1, DIG OUT 2, DIG OUT 3, HEARTBEAT     (FC 15 on every write)
+
+The module is polled every `poll_period`; a read that fails or does not come back within
+`response_timeout` takes the link down (inputs read low), and the backend keeps reconnecting.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+
+from pymodbus.client import AsyncModbusTcpClient
+from pymodbus.exceptions import ModbusException
+
+from gateway.clock import Clock
+from gateway.io.base import DigitalIO, IOLinkError
+from gateway.io.lines import INPUT_LINES, OUTPUT_LINES
+
+#: First discrete input / coil of the Automation Interface lines on the module.
+DISCRETE_INPUT_BASE = 0
+COIL_BASE = 0
+
+
+class ModbusRemoteIO(DigitalIO):
+    """Digital lines on a Modbus TCP remote I/O module."""
+
+    backend_name = "modbus"
+
+    #: Cell seconds between two reads of the input image.
+    poll_period = 0.01
+    #: Cell seconds a request may take before the module counts as not answering.
+    response_timeout = 0.5
+    #: Cell seconds between reconnect attempts while the link is down.
+    reconnect_period = 0.2
+    #: Lower bound of any wall-clock wait (s), so a fast scaled clock does not spin the CPU.
+    min_wall_period = 0.002
+    #: Lower bound of the pymodbus request timeout (wall s).
+    min_wall_timeout = 0.05
+
+    def __init__(self, clock: Clock, host: str, port: int, device_id: int = 1) -> None:
+        super().__init__(clock)
+        self.host = host
+        self.port = port
+        self.device_id = device_id
+        self._client: AsyncModbusTcpClient | None = None
+        self._task: asyncio.Task[None] | None = None
+        self._lock = asyncio.Lock()
+
+    def _new_client(self) -> AsyncModbusTcpClient:
+        timeout = max(self.min_wall_timeout, self.clock.to_wall(self.response_timeout))
+        return AsyncModbusTcpClient(
+            self.host, port=self.port, timeout=timeout, retries=0, reconnect_delay=0, reconnect_delay_max=0
+        )
+
+    async def _open(self) -> None:
+        self._task = asyncio.create_task(self._poll_loop(), name=f"modbus-io-{self.host}:{self.port}")
+
+    async def _close(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    async def _sleep(self, cell_seconds: float) -> None:
+        await asyncio.sleep(max(self.min_wall_period, self.clock.to_wall(cell_seconds)))
+
+    async def _poll_loop(self) -> None:
+        while True:
+            if self._client is None or not self._client.connected:
+                if not await self._connect():
+                    await self._sleep(self.reconnect_period)
+                    continue
+            try:
+                image = await self._read_inputs()
+            except IOLinkError as exc:
+                self._drop(str(exc))
+                await self._sleep(self.reconnect_period)
+                continue
+            self._publish_inputs(image)
+            await self._sleep(self.poll_period)
+
+    async def _connect(self) -> bool:
+        if self._client is not None:
+            self._client.close()
+        self._client = self._new_client()
+        try:
+            ok = await self._client.connect()
+        except (OSError, ModbusException):
+            ok = False
+        if not ok:
+            self._set_link(False, f"cannot connect to Modbus I/O module at {self.host}:{self.port}")
+            return False
+        # Push the current outputs so a reconnected module sees the gateway's state.
+        try:
+            await self._write_image_unlocked(self._output_image())
+        except IOLinkError as exc:
+            self._drop(str(exc))
+            return False
+        return True
+
+    def _drop(self, reason: str) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        self._set_link(False, reason)
+
+    def _output_image(self) -> int:
+        from gateway.io.lines import pack_outputs
+
+        return pack_outputs(self._outputs)
+
+    async def _read_inputs(self) -> int:
+        client = self._client
+        if client is None:
+            raise IOLinkError("Modbus I/O module not connected")
+        async with self._lock:
+            try:
+                rr = await client.read_discrete_inputs(
+                    DISCRETE_INPUT_BASE, count=len(INPUT_LINES), device_id=self.device_id
+                )
+            except (ModbusException, OSError, asyncio.TimeoutError) as exc:
+                raise IOLinkError(
+                    f"Modbus I/O module {self.host}:{self.port} did not answer a read of the inputs ({exc}); "
+                    "check the cable and the module's power"
+                ) from exc
+        if rr.isError():
+            raise IOLinkError(f"Modbus I/O module {self.host}:{self.port} refused the input read: {rr}")
+        return sum(1 << i for i, bit in enumerate(rr.bits[: len(INPUT_LINES)]) if bit)
+
+    async def _write_image(self, image: int) -> None:
+        if self._client is None or not self._client.connected:
+            raise IOLinkError(f"Modbus I/O module {self.host}:{self.port} is not connected; outputs not written")
+        await self._write_image_unlocked(image)
+
+    async def _write_image_unlocked(self, image: int) -> None:
+        client = self._client
+        if client is None:
+            raise IOLinkError("Modbus I/O module not connected")
+        bits = [bool(image >> i & 1) for i in range(len(OUTPUT_LINES))]
+        async with self._lock:
+            try:
+                rr = await client.write_coils(COIL_BASE, bits, device_id=self.device_id)
+            except (ModbusException, OSError, asyncio.TimeoutError) as exc:
+                raise IOLinkError(
+                    f"Modbus I/O module {self.host}:{self.port} did not acknowledge the output write ({exc})"
+                ) from exc
+        if rr.isError():
+            raise IOLinkError(f"Modbus I/O module {self.host}:{self.port} refused the output write: {rr}")
