@@ -1,0 +1,207 @@
+"""World configuration: one TOML file (sim_devices/worlds/*.toml) -> typed, validated values.
+
+Poses are KUKA frames ``[x, y, z, a, b, c]`` (mm, deg, R = Rz(A) Ry(B) Rx(C)), each named by the
+transform it defines (``T_tracker_robot`` etc.).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gateway.errors import ConfigError
+from protocol.transforms import from_kuka
+
+Transform = NDArray[np.float64]
+WORLDS_PACKAGE = "sim_devices.worlds"
+
+
+def _pose(section: dict[str, Any], key: str, where: str) -> Transform:
+    value = section.get(key)
+    if not (isinstance(value, list) and len(value) == 6 and all(isinstance(v, (int, float)) for v in value)):
+        raise ConfigError(f"{where}.{key} must be a KUKA frame [x, y, z, a, b, c] (mm, deg), got {value!r}")
+    return from_kuka(*(float(v) for v in value))
+
+
+def _num(section: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
+    value = section.get(key, default)
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise ConfigError(f"{where}.{key} must be a number, got {value!r}")
+    return float(value)
+
+
+def _vec(section: dict[str, Any], key: str, where: str, n: int) -> NDArray[np.float64]:
+    value = section.get(key)
+    if not (isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) for v in value)):
+        raise ConfigError(f"{where}.{key} must be a list of {n} numbers, got {value!r}")
+    return np.array(value, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class ToolConfig:
+    """Flange -> T-Mac -> tip. The controller uses the nominal tool; the world the physical one."""
+
+    T_flange_tmac_nominal: Transform
+    T_flange_tmac_physical: Transform
+    p_tmac_tip: NDArray[np.float64]
+    tip_radius: float
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Robot base, kinematic limits and accuracy."""
+
+    model: str
+    reach: float  #: mm from the shoulder (axis 2) to the flange
+    p_robot_shoulder: NDArray[np.float64]
+    repeatability: float  #: ISO 9283 pose repeatability RP (mm)
+    T_error: Transform  #: systematic absolute-accuracy error: T_robot_true = T_error @ T_robot_nominal
+    linear_speed: float  #: mm/s of positioning moves
+    home: Transform  #: T_robot_tip the robot starts at
+
+
+@dataclass(frozen=True)
+class CircleConfig:
+    """A bore in the table surface used for Plane-Axis-Centre alignment."""
+
+    x: float
+    y: float
+    diameter: float
+    depth: float
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    """Positioner table (DKP-400 face plate with a fixture plate)."""
+
+    radius: float
+    thickness: float
+    c1: CircleConfig
+    c2: CircleConfig
+
+
+@dataclass(frozen=True)
+class PartConfig:
+    """The test part of SPEC 6.2 (part frame: on the table surface, z up, centred on the ring)."""
+
+    pad_radius: float
+    pad_thickness: float
+    ring_inner_diameter: float
+    ring_outer_diameter: float
+    ring_thickness: float
+    hole_diameter: float
+    hole_circle_diameter: float
+    cylinder_inner_diameter: float
+    cylinder_wall: float
+    cylinder_height: float
+    cylinder_tilt_deg: float
+    cylinder_tilt_axis_deg: float
+    thin_from_deg: float
+    thin_to_deg: float
+    thinning: float
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Everything the world needs, from one TOML file."""
+
+    name: str
+    T_tracker_robot: Transform
+    T_tracker_table: Transform
+    T_table_dkp: Transform
+    T_table_part: Transform
+    robot: RobotConfig
+    tool: ToolConfig
+    table: TableConfig
+    part: PartConfig
+
+
+def _section(doc: dict[str, Any], key: str) -> dict[str, Any]:
+    value = doc.get(key)
+    if not isinstance(value, dict):
+        raise ConfigError(f"world file needs a [{key}] table")
+    return value
+
+
+def parse_world(doc: dict[str, Any], name: str = "world") -> WorldConfig:
+    """Validate a parsed world TOML document."""
+    robot, tool, table, part = (_section(doc, k) for k in ("robot", "tool", "table", "part"))
+    circles = {}
+    for key in ("c1", "c2"):
+        c = table.get(key)
+        if not isinstance(c, dict):
+            raise ConfigError(f"table.{key} must be {{x, y, diameter, depth}}")
+        circles[key] = CircleConfig(*(_num(c, k, f"table.{key}") for k in ("x", "y", "diameter", "depth")))
+    if circles["c2"].diameter >= circles["c1"].diameter:
+        raise ConfigError("table.c1 is the large circle and table.c2 the small one; swap them")
+    thin = part.get("thin_segment", {})
+    dkp_below = _num(table, "dkp_root_below_surface", "table", 259.0)
+    T_table_dkp = np.eye(4)
+    T_table_dkp[2, 3] = -dkp_below
+    return WorldConfig(
+        name=name,
+        T_tracker_robot=_pose(robot, "T_tracker_robot", "robot"),
+        T_tracker_table=_pose(table, "T_tracker_table", "table"),
+        T_table_dkp=T_table_dkp,
+        T_table_part=_pose(part, "T_table_part", "part"),
+        robot=RobotConfig(
+            model=str(robot.get("model", "KR 8 R1620")),
+            reach=_num(robot, "reach", "robot", 1620.0),
+            p_robot_shoulder=_vec(robot, "shoulder", "robot", 3),
+            repeatability=_num(robot, "repeatability", "robot", 0.04),
+            T_error=_pose(robot, "absolute_error", "robot"),
+            linear_speed=_num(robot, "linear_speed", "robot", 250.0),
+            home=_pose(robot, "home", "robot"),
+        ),
+        tool=ToolConfig(
+            T_flange_tmac_nominal=_pose(tool, "flange_tmac_nominal", "tool"),
+            T_flange_tmac_physical=_pose(tool, "flange_tmac_physical", "tool"),
+            p_tmac_tip=_vec(tool, "tmac_tip", "tool", 3),
+            tip_radius=_num(tool, "tip_radius", "tool", 2.5),
+        ),
+        table=TableConfig(
+            radius=_num(table, "radius", "table"), thickness=_num(table, "thickness", "table"),
+            c1=circles["c1"], c2=circles["c2"],
+        ),
+        part=PartConfig(
+            pad_radius=_num(part, "pad_radius", "part"),
+            pad_thickness=_num(part, "pad_thickness", "part", 1.0),
+            ring_inner_diameter=_num(part, "ring_inner_diameter", "part", 50.0),
+            ring_outer_diameter=_num(part, "ring_outer_diameter", "part", 100.0),
+            ring_thickness=_num(part, "ring_thickness", "part", 2.0),
+            hole_diameter=_num(part, "hole_diameter", "part", 10.0),
+            hole_circle_diameter=_num(part, "hole_circle_diameter", "part", 75.0),
+            cylinder_inner_diameter=_num(part, "cylinder_inner_diameter", "part", 60.0),
+            cylinder_wall=_num(part, "cylinder_wall", "part", 3.0),
+            cylinder_height=_num(part, "cylinder_height", "part", 30.0),
+            cylinder_tilt_deg=_num(part, "cylinder_tilt_deg", "part", 0.0),
+            cylinder_tilt_axis_deg=_num(part, "cylinder_tilt_axis_deg", "part", 0.0),
+            thin_from_deg=_num(thin, "from_deg", "part.thin_segment", 0.0),
+            thin_to_deg=_num(thin, "to_deg", "part.thin_segment", 0.0),
+            thinning=_num(thin, "thinning", "part.thin_segment", 0.0),
+        ),
+    )
+
+
+def load_world(source: str | Path | None = None) -> WorldConfig:
+    """Load a world: a path to a TOML file, a shipped world's name ("default", "deviating"), or the default."""
+    name = "default" if source is None else str(source)
+    path = Path(name)
+    try:
+        if path.suffix == ".toml" and path.exists():
+            text = path.read_text()
+        else:
+            text = resources.files(WORLDS_PACKAGE).joinpath(f"{name}.toml").read_text()
+    except (FileNotFoundError, OSError):
+        raise ConfigError(f"world {name!r} not found: give a .toml path or one of 'default', 'deviating'") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"world {name!r} is not valid TOML: {exc}") from None
+    return parse_world(doc, path.stem)

@@ -1,0 +1,201 @@
+"""The simulated cell's world: frames, solids, the probe on the robot, contact and ground truth.
+
+Frames (SPEC 3, ``T_a_b`` maps b coordinates into a): the tracker frame is the world origin;
+``T_tracker_robot`` (robot base), ``T_tracker_table`` (table surface, origin = centre of circle
+c1, x towards c2, z up), ``T_tracker_dkp = T_tracker_table @ T_table_dkp`` (positioner root,
+259 mm below the surface) and ``T_tracker_part = T_tracker_table @ T_table_part``.
+
+The robot simulator tells the world where the flange *physically* is (``set_flange``); the world
+moves the T-Mac and the probe ball with it, tests the ball against every solid, drives HALT
+through its contact listeners and answers the tracker simulator's ``tmac_pose(cell_time)``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocol.transforms import apply, compose, invert, rotate
+from sim_devices.world.config import WorldConfig
+from sim_devices.world.geometry import Solid
+from sim_devices.world.solids import part_solids, table_solids
+
+Vector = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Ground truth of one touch: where the ball first met a surface (tracker frame, mm)."""
+
+    surface: str
+    point: Vector  #: contact point on the surface
+    normal: Vector  #: outward surface normal at the contact point
+    tip_centre: Vector  #: ball centre at first contact (= point + radius * normal)
+    cell_time: float  #: cell time of the robot cycle that produced the touch
+
+
+ContactListener = Callable[[bool, float], None]
+
+
+class World:
+    """Ground-truth geometry of the cell plus the current physical pose of the probe."""
+
+    #: Seconds of T-Mac pose history kept for `tmac_pose(cell_time)` look-ups.
+    history_seconds = 10.0
+    #: Bisection steps when locating the exact first contact on a cycle's path.
+    bisection_steps = 40
+
+    def __init__(self, config: WorldConfig) -> None:
+        self.config = config
+        self.T_tracker_robot = config.T_tracker_robot
+        self.T_tracker_table = config.T_tracker_table
+        self.T_tracker_dkp = compose(config.T_tracker_table, config.T_table_dkp)
+        self.T_tracker_part = compose(config.T_tracker_table, config.T_table_part)
+        self.T_flange_tmac = config.tool.T_flange_tmac_physical
+        self.p_tmac_tip = config.tool.p_tmac_tip
+        self.tip_radius = config.tool.tip_radius
+        self.solids: list[tuple[Solid, NDArray[np.float64]]] = []
+        for solid in table_solids(config):
+            self.solids.append((solid, compose(self.T_tracker_table, solid.T_parent_local)))
+        for solid in part_solids(config):
+            self.solids.append((solid, compose(self.T_tracker_part, solid.T_parent_local)))
+        self._history_t: list[float] = []
+        self._history_T: list[NDArray[np.float64]] = []
+        self._touching = False
+        self._tip_centre: Vector | None = None
+        self._listeners: list[ContactListener] = []
+        self.contacts: list[Contact] = []
+        #: Fault injection: the tracker's beam is blocked (tmac_pose returns None).
+        self.beam_blocked = False
+
+    # -- geometry ------------------------------------------------------------------------------
+    def signed_distance(self, p_tracker: Vector) -> tuple[float, str]:
+        """Signed distance (mm) of a tracker-frame point to the nearest solid, and its name."""
+        p = np.asarray(p_tracker, dtype=np.float64).reshape(1, 3)
+        best, name = math.inf, ""
+        for solid, T_tracker_local in self.solids:
+            p_local = (p - T_tracker_local[:3, 3]) @ T_tracker_local[:3, :3]
+            d = float(solid.sdf_local(p_local)[0])
+            if d < best:
+                best, name = d, solid.name
+        return best, name
+
+    def normal_at(self, p_tracker: Vector, h: float = 1e-4) -> Vector:
+        """Outward unit normal of the nearest surface at a point (central differences)."""
+        p = np.asarray(p_tracker, dtype=np.float64)
+        grad = np.array([
+            self.signed_distance(p + h * e)[0] - self.signed_distance(p - h * e)[0] for e in np.eye(3)
+        ]) / (2 * h)
+        return grad / np.linalg.norm(grad)
+
+    def surface_point(self, p_tracker: Vector) -> tuple[Vector, Vector, str]:
+        """Nearest point on the nearest surface to a point, its normal and the surface name."""
+        p = np.asarray(p_tracker, dtype=np.float64)
+        for _ in range(5):  # Newton steps onto the zero level set
+            d, name = self.signed_distance(p)
+            n = self.normal_at(p)
+            p = p - d * n
+        return p, self.normal_at(p), self.signed_distance(p)[1]
+
+    # -- the probe on the robot ------------------------------------------------------------------
+    def tmac_from_flange(self, T_robot_flange: NDArray[np.float64]) -> NDArray[np.float64]:
+        """T_tracker_tmac for a physical flange pose in the robot frame."""
+        return compose(self.T_tracker_robot, T_robot_flange, self.T_flange_tmac)
+
+    def tip_centre_of(self, T_tracker_tmac: NDArray[np.float64]) -> Vector:
+        """Probe ball centre (tracker frame) for a T-Mac pose."""
+        return apply(T_tracker_tmac, self.p_tmac_tip)
+
+    def ball_clearance(self, tip_centre: Vector) -> tuple[float, str]:
+        """Distance between the ball's surface and the nearest solid (negative = penetrating)."""
+        d, name = self.signed_distance(tip_centre)
+        return d - self.tip_radius, name
+
+    def set_flange(self, T_robot_flange: NDArray[np.float64], cell_time: float) -> bool:
+        """Move the probe to a physical flange pose; returns True while the ball touches."""
+        T_tracker_tmac = self.tmac_from_flange(T_robot_flange)
+        centre = self.tip_centre_of(T_tracker_tmac)
+        previous = self._tip_centre
+        self._record(cell_time, T_tracker_tmac)
+        self._tip_centre = centre
+        clearance, name = self.ball_clearance(centre)
+        touching = clearance <= 0.0
+        if touching and not self._touching:
+            self.contacts.append(self._locate_contact(previous, centre, name, cell_time))
+        if touching != self._touching:
+            self._touching = touching
+            for listener in list(self._listeners):
+                listener(touching, cell_time)
+        return touching
+
+    def _locate_contact(self, previous: Vector | None, centre: Vector, name: str, cell_time: float) -> Contact:
+        touch = centre
+        if previous is not None and self.ball_clearance(previous)[0] > 0:
+            lo, hi = previous, centre  # clearance > 0 at lo, <= 0 at hi
+            for _ in range(self.bisection_steps):
+                mid = (lo + hi) / 2
+                if self.ball_clearance(mid)[0] > 0:
+                    lo = mid
+                else:
+                    hi = mid
+            touch = (lo + hi) / 2
+        normal = self.normal_at(touch)
+        surface_name = self.signed_distance(touch)[1] or name
+        return Contact(surface_name, touch - self.tip_radius * normal, normal, touch, cell_time)
+
+    def _record(self, cell_time: float, T_tracker_tmac: NDArray[np.float64]) -> None:
+        self._history_t.append(cell_time)
+        self._history_T.append(T_tracker_tmac)
+        cutoff = bisect.bisect_left(self._history_t, cell_time - self.history_seconds)
+        if cutoff > 100:
+            del self._history_t[:cutoff]
+            del self._history_T[:cutoff]
+
+    @property
+    def touching(self) -> bool:
+        """True while the probe ball touches a surface."""
+        return self._touching
+
+    @property
+    def tip_centre(self) -> Vector | None:
+        """Current physical ball centre in the tracker frame (None before the robot reported)."""
+        return self._tip_centre
+
+    @property
+    def last_contact(self) -> Contact | None:
+        """Ground truth of the most recent touch."""
+        return self.contacts[-1] if self.contacts else None
+
+    def add_contact_listener(self, listener: ContactListener) -> None:
+        """Call `listener(touching, cell_time)` whenever the ball starts or stops touching."""
+        self._listeners.append(listener)
+
+    # -- target source of the simulated tracker ----------------------------------------------------
+    def tmac_pose(self, cell_time: float) -> NDArray[np.float64] | None:
+        """True T_tracker_tmac (mm) at `cell_time` (latest pose at or before it); None if the beam is blocked."""
+        if self.beam_blocked or not self._history_t:
+            return None
+        i = bisect.bisect_right(self._history_t, cell_time) - 1
+        return self._history_T[max(i, 0)].copy()
+
+    # -- convenience for tests and the CLI ---------------------------------------------------------
+    def to_robot(self, p_tracker: Vector) -> Vector:
+        """A tracker-frame point in robot base coordinates."""
+        return apply(invert(self.T_tracker_robot), p_tracker)
+
+    def direction_to_robot(self, v_tracker: Vector) -> Vector:
+        """A tracker-frame direction in robot base coordinates."""
+        return rotate(invert(self.T_tracker_robot), v_tracker)
+
+    def table_point(self, x: float, y: float, z: float = 0.0) -> Vector:
+        """A point given in table coordinates, in the tracker frame."""
+        return apply(self.T_tracker_table, (x, y, z))
+
+    def part_point(self, x: float, y: float, z: float) -> Vector:
+        """A point given in part coordinates, in the tracker frame."""
+        return apply(self.T_tracker_part, (x, y, z))
