@@ -57,7 +57,7 @@ class AutomationInterfaceSupervisor:
     """Supervises one DigitalIO: see the module docstring."""
 
     #: Cell seconds between two HEARTBEAT toggles.
-    heartbeat_period = 0.05
+    heartbeat_period = 0.1
     #: How many HALT edges are kept in `halt_events`.
     halt_history = 1000
 

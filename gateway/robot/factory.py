@@ -1,0 +1,42 @@
+"""Build the I/O, supervisor and robot link from configuration (for the composition root)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import zenoh
+
+from gateway.clock import Clock
+from gateway.io.factory import IOConfig, build_digital_io
+from gateway.io.supervisor import AutomationInterfaceSupervisor
+from gateway.robot.link import RobotLink
+
+
+@dataclass
+class RobotSide:
+    """The gateway's robot side: I/O backend, supervisor and link, started and stopped together."""
+
+    io: object
+    supervisor: AutomationInterfaceSupervisor
+    link: RobotLink
+
+    async def start(self) -> None:
+        """Start I/O, supervisor (heartbeat) and the robot stream."""
+        await self.io.start()  # type: ignore[attr-defined]
+        await self.supervisor.start()
+        await self.link.start()
+
+    async def stop(self) -> None:
+        """Stop in reverse order."""
+        await self.link.stop()
+        await self.supervisor.stop()
+        await self.io.stop()  # type: ignore[attr-defined]
+
+
+def build_robot_side(
+    io_config: IOConfig, clock: Clock, session: zenoh.Session, prefix: str = "cell/robot", device: object | None = None
+) -> RobotSide:
+    """DigitalIO + AutomationInterfaceSupervisor + RobotLink for a config (not started)."""
+    io = build_digital_io(io_config, clock, device)
+    supervisor = AutomationInterfaceSupervisor(io, clock)
+    return RobotSide(io, supervisor, RobotLink(io, supervisor, session, clock, prefix))

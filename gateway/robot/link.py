@@ -1,0 +1,228 @@
+"""Robot link: the motion handshake of the source over the Automation Interface lines, plus the
+pose stream to the robot (Zenoh) and the read-back of $POS_ACT_MES.
+
+One move (`RobotLink.move_to`):
+
+1. the supervisor must be ready (WATCHDOG high, link up, no fault awaiting reset);
+2. wait for DIG IN 1 (robot program active) and DIG IN 2 low (no stale "reached");
+3. publish the target (pose, approach, probing) and raise DIG OUT 1 (confirmed go);
+4. wait for the robot's report (published before it raises DIG IN 2), then for DIG IN 2;
+5. drop DIG OUT 1 and wait for DIG IN 2 to fall.
+
+Every wait has a cell-time timeout; a supervisor fault (WATCHDOG low, link lost) aborts the move
+at once with the recorded reason.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+from dataclasses import dataclass
+
+import zenoh
+from transitions.extensions.asyncio import AsyncMachine
+
+from gateway.clock import Clock
+from gateway.errors import GatewayError
+from gateway.io.base import DigitalIO, IOLinkError, IOTimeout
+from gateway.io.lines import CONFIRMED_GO, POSITION_REACHED, PROGRAM_ACTIVE, Line
+from gateway.io.supervisor import AutomationInterfaceSupervisor
+from gateway.robot.pose import KukaPose
+from gateway.robot.wire import RobotReport, RobotWireError, decode_report, encode_target
+from gateway.statetable import StateTable, Transition
+
+ROBOT_LINK_TABLE = StateTable(
+    name="robot_link",
+    title="Robot link (motion handshake)",
+    description=(
+        "One move of `RobotLink.move_to`: target streamed and confirmed go (DIG OUT 1) raised, robot "
+        "report and position reached (DIG IN 2) awaited, go dropped and DIG IN 2 awaited low. Any "
+        "timeout or supervisor fault aborts (go dropped, reason recorded)."
+    ),
+    states=["idle", "commanding", "moving", "releasing", "aborted"],
+    transitions=[
+        Transition("start_move", "idle", "commanding", note="supervisor ready, program active"),
+        Transition("go_given", "commanding", "moving", note="target published, DIG OUT 1 high"),
+        Transition("position_reached", "moving", "releasing", note="report received, DIG IN 2 high"),
+        Transition("released", "releasing", "idle", note="DIG OUT 1 low, DIG IN 2 low"),
+        Transition("abort", ["commanding", "moving", "releasing"], "aborted", note="timeout, fault, rejection"),
+        Transition("clear", "aborted", "idle"),
+    ],
+    initial="idle",
+)
+
+
+class RobotLinkError(GatewayError):
+    """A move could not be completed (timeout, rejection, fault); the message says what to check."""
+
+
+class RobotLinkAborted(RobotLinkError):
+    """A move was aborted by a supervisor fault (WATCHDOG low, I/O link lost)."""
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    """Outcome of one completed move."""
+
+    seq: int
+    status: str  #: "reached", "touched" or "probe_timeout"
+    reached: bool  #: the robot stopped at a stationary point and the handshake completed
+    touched: bool  #: HALT fell (probing move ended on contact)
+    touch_cell_time: float | None  #: cell time HALT fell at the Automation Interface (robot's report)
+    measured_tcp: KukaPose  #: the robot's $POS_ACT_MES at the stationary point
+    cell_time: float  #: cell time of the robot's report
+    halt_edge_cell_time: float | None = None  #: when the gateway saw HALT fall (later by the I/O latency)
+
+
+class RobotLink:
+    """Drives the robot through the handshake; see the module docstring."""
+
+    #: Cell seconds to wait for DIG IN 1 (robot program active).
+    program_active_timeout = 5.0
+    #: Cell seconds for each handshake edge (DIG IN 2 up after the report, down after go drops).
+    handshake_timeout = 2.0
+    #: Default cell seconds a move (positioning + probing) may take until the robot reports.
+    move_timeout = 30.0
+    #: Extra cell seconds allowed for a probing move (the robot gives up after 4 s).
+    probing_allowance = 5.0
+
+    def __init__(
+        self, io: DigitalIO, supervisor: AutomationInterfaceSupervisor, session: zenoh.Session,
+        clock: Clock, prefix: str = "cell/robot",
+    ) -> None:
+        self.io = io
+        self.supervisor = supervisor
+        self.session = session
+        self.clock = clock
+        self.prefix = prefix
+        self._seq = itertools.count(1)
+        self._reports: dict[int, asyncio.Future[RobotReport]] = {}
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._subscriber: zenoh.Subscriber | None = None
+        self._publisher: zenoh.Publisher | None = None
+        self._fault: asyncio.Future[str] | None = None
+        self._remove_fault_observer = None
+        #: (cell_time, reason) of every aborted move.
+        self.aborts: list[tuple[float, str]] = []
+        self.malformed_reports = 0
+        self.state: str = ""
+        self.machine = AsyncMachine(model=self, **ROBOT_LINK_TABLE.machine_kwargs(), auto_transitions=False)
+
+    async def start(self) -> None:
+        """Declare the stream's publisher and subscriber, watch the supervisor."""
+        self._loop = asyncio.get_running_loop()
+        self._publisher = self.session.declare_publisher(
+            f"{self.prefix}/target", congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._subscriber = self.session.declare_subscriber(f"{self.prefix}/state", self._on_sample)
+        self._remove_fault_observer = self.supervisor.on_fault(self._on_fault)
+
+    async def stop(self) -> None:
+        """Undeclare the stream."""
+        if self._remove_fault_observer is not None:
+            self._remove_fault_observer()
+        for entity in (self._subscriber, self._publisher):
+            if entity is not None:
+                entity.undeclare()
+        self._subscriber = self._publisher = None
+
+    # -- stream --------------------------------------------------------------------------------
+    def _on_sample(self, sample: zenoh.Sample) -> None:  # zenoh thread
+        payload = sample.payload.to_bytes()
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.call_soon_threadsafe(self._on_report_bytes, payload)
+
+    def _on_report_bytes(self, payload: bytes) -> None:
+        try:
+            report = decode_report(payload)
+        except RobotWireError:
+            self.malformed_reports += 1
+            return
+        future = self._reports.get(report.seq)
+        if future is not None and not future.done():
+            future.set_result(report)
+
+    def _on_fault(self, reason: str) -> None:
+        if self._fault is not None and not self._fault.done():
+            self._fault.set_result(reason)
+
+    # -- the move ------------------------------------------------------------------------------
+    async def move_to(
+        self, pose: KukaPose, approach: tuple[float, float, float] | None = None, probing: bool = False,
+        timeout: float | None = None,
+    ) -> MoveResult:
+        """Move the TCP (probe tip) to `pose` (robot base frame); probe along `approach` if `probing`."""
+        if self.state != "idle":
+            raise RobotLinkError(f"a move is already running (robot link is {self.state}); wait for it to finish")
+        if probing and approach is None:
+            raise RobotLinkError("a probing move needs an approach direction")
+        if not self.supervisor.ready:
+            last = self.supervisor.last_fault
+            raise RobotLinkError(
+                f"robot may not move: Automation Interface supervisor is {self.supervisor.state}"
+                + (f" after '{last.reason}'" if last else "")
+                + "; restore WATCHDOG and the I/O link, then request a fault reset"
+            )
+        self._fault = asyncio.get_running_loop().create_future()
+        t_start = self.clock.now()
+        seq = next(self._seq)
+        await self.start_move()
+        try:
+            await self._guarded(self.io.wait_for_level(PROGRAM_ACTIVE, True, None), self.program_active_timeout,
+                                "robot program active (DIG IN 1) did not come; start the robot program")
+            await self._guarded(self.io.wait_for_level(POSITION_REACHED, False, None), self.handshake_timeout,
+                                "position reached (DIG IN 2) is stuck high from an earlier move")
+            report_future: asyncio.Future[RobotReport] = asyncio.get_running_loop().create_future()
+            self._reports[seq] = report_future
+            assert self._publisher is not None, "RobotLink.start() was not called"
+            self._publisher.put(encode_target(seq, pose, approach, probing))
+            await self.io.write(CONFIRMED_GO, True)
+            await self.go_given()
+            budget = (timeout if timeout is not None else self.move_timeout) + (self.probing_allowance if probing else 0)
+            report = await self._guarded(asyncio.shield(report_future), budget,
+                                         f"robot did not report move {seq}")
+            if report.status in ("rejected", "aborted"):
+                raise RobotLinkError(f"robot {report.status} move {seq}: {report.message or 'no reason given'}")
+            await self._guarded(self.io.wait_for_level(POSITION_REACHED, True, None), self.handshake_timeout,
+                                "robot reported but position reached (DIG IN 2) did not rise")
+            await self.position_reached()
+            await self.io.write(CONFIRMED_GO, False)
+            await self._guarded(self.io.wait_for_level(POSITION_REACHED, False, None), self.handshake_timeout,
+                                "position reached (DIG IN 2) did not fall after confirmed go dropped")
+            await self.released()
+        except (RobotLinkError, IOLinkError, IOTimeout) as exc:
+            await self._abort(str(exc))
+            if isinstance(exc, RobotLinkError):
+                raise
+            raise RobotLinkError(f"move {seq} failed: {exc}") from exc
+        finally:
+            self._reports.pop(seq, None)
+        halts = [e for e in self.supervisor.halt_events if e.falling and e.cell_time >= t_start]
+        touched = report.status == "touched"
+        return MoveResult(seq, report.status, True, touched, report.touch_cell_time if touched else None,
+                          report.pose_act_mes, report.cell_time,
+                          halts[0].cell_time if (touched and halts) else None)
+
+    async def _guarded(self, awaitable, timeout: float, what: str):
+        """Await `awaitable` unless a supervisor fault or the cell-time timeout comes first."""
+        task = asyncio.ensure_future(awaitable)
+        assert self._fault is not None
+        done, _ = await asyncio.wait({task, self._fault}, timeout=self.clock.to_wall(timeout),
+                                     return_when=asyncio.FIRST_COMPLETED)
+        if task in done:
+            return task.result()
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            await task
+        if self._fault in done:
+            raise RobotLinkAborted(f"move aborted: {self._fault.result()}")
+        raise RobotLinkError(f"{what} within {timeout:g} s (cell time)")
+
+    async def _abort(self, reason: str) -> None:
+        self.aborts.append((self.clock.now(), reason))
+        with contextlib.suppress(IOLinkError):
+            await self.io.write(Line.DIG_OUT_1, False)
+        if self.state in ("commanding", "moving", "releasing"):
+            await self.abort()
+        await self.clear()

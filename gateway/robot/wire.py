@@ -1,0 +1,58 @@
+"""The gateway's codec of the robot pose stream (see sim_devices/robot/stream.py for the keys).
+
+Targets go out as JSON {"seq", "pose", "approach", "probing"}; reports come back as JSON
+{"seq", "status", "pose_act_mes", "cell_time", "touch_cell_time", "message"}.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+from gateway.robot.pose import KukaPose
+
+#: Statuses a robot report can carry.
+REPORT_STATUSES = ("reached", "touched", "probe_timeout", "aborted", "rejected")
+
+
+class RobotWireError(ValueError):
+    """A robot report is malformed."""
+
+
+@dataclass(frozen=True)
+class RobotReport:
+    """One move report from the robot."""
+
+    seq: int
+    status: str
+    pose_act_mes: KukaPose
+    cell_time: float
+    touch_cell_time: float | None
+    message: str
+
+
+def encode_target(seq: int, pose: KukaPose, approach: tuple[float, float, float] | None, probing: bool) -> bytes:
+    """A target message."""
+    return json.dumps({
+        "seq": seq, "pose": list(pose.as_tuple()),
+        "approach": None if approach is None else [float(v) for v in approach], "probing": bool(probing),
+    }).encode()
+
+
+def decode_report(payload: bytes) -> RobotReport:
+    """A report message -> RobotReport; RobotWireError when malformed."""
+    try:
+        doc = json.loads(payload)
+        pose = [float(v) for v in doc["pose_act_mes"]]
+        status = str(doc["status"])
+        touch = doc.get("touch_cell_time")
+        report = RobotReport(
+            int(doc["seq"]), status, KukaPose(*pose), float(doc["cell_time"]),
+            None if touch is None else float(touch), str(doc.get("message", "")),
+        )
+    except (ValueError, KeyError, TypeError) as exc:
+        raise RobotWireError(f"malformed robot report: {exc}") from None
+    if status not in REPORT_STATUSES or len(pose) != 6 or not all(math.isfinite(v) for v in pose):
+        raise RobotWireError(f"malformed robot report: status {status!r}, pose {pose}")
+    return report

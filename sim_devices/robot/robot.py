@@ -1,0 +1,245 @@
+"""The simulated robot: KRL program `cell_probe.src` as a Python loop on 12 ms RSI cycles.
+
+Mirror of the KRL (see docs/robot-and-world.md for the line-by-line table):
+
+    $OUT[2] = TRUE                       program active            -> DIG IN 1
+    LOOP
+      wait for a streamed target          (EthernetKRL in the source; Zenoh here)
+      WAIT FOR $IN[1]                     confirmed go              <- DIG OUT 1
+      LIN to the target, stop at once if $IN[1] or WATCHDOG drop (or HALT falls: collision)
+      if probing: RSI steps of 0.05 mm along the approach until HALT low OR 4 s
+      report $POS_ACT_MES, $OUT[3] = TRUE position reached         -> DIG IN 2
+      WAIT FOR NOT $IN[1]; $OUT[3] = FALSE
+    ENDLOOP
+
+Accuracy model: the controller believes its TCP is where it commanded (`$POS_ACT_MES` is that
+nominal pose); the physical flange is ``T_error @ T_nominal`` (systematic absolute-accuracy
+error) times a per-stop repeatability offset (ISO 9283 RP: per-axis sigma = RP / 3.6), and the
+physical tool is the *built* T-Mac mounting, not the nominal tool data.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation, Slerp
+
+from gateway.clock import Clock
+from protocol.transforms import compose, from_kuka, invert, to_kuka
+from sim_devices.automation_interface.interface import AutomationInterface
+from sim_devices.world.world import World
+
+Transform = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RobotTarget:
+    """A streamed target: TCP (= probe tip) pose in the robot base frame, approach, probing."""
+
+    seq: int
+    pose: tuple[float, float, float, float, float, float]  #: KUKA X, Y, Z, A, B, C of T_robot_tip
+    approach: tuple[float, float, float] | None = None  #: direction of the probing move (robot frame)
+    probing: bool = False
+
+
+@dataclass(frozen=True)
+class MoveReport:
+    """What the robot reports after a move (published before $OUT[3] rises)."""
+
+    seq: int
+    status: str  #: "reached", "touched", "probe_timeout", "aborted", "rejected"
+    pose_act_mes: tuple[float, float, float, float, float, float]
+    cell_time: float
+    touch_cell_time: float | None = None
+    message: str = ""
+
+
+class SimRobot:
+    """KR 8 R1620 with the probe tool, wired to the simulated Automation Interface."""
+
+    #: RSI interpolation cycle (s).
+    cycle = 0.012
+    #: Probing increment per cycle along the approach (mm); 0.035 mm per axis on a diagonal.
+    probe_step = 0.05
+    #: Probing gives up after this long without HALT (s).
+    probe_timeout = 4.0
+    #: Angular speed of positioning moves (deg/s).
+    angular_speed = 90.0
+
+    def __init__(
+        self, clock: Clock, world: World, interface: AutomationInterface, seed: int | None = 0
+    ) -> None:
+        self.clock = clock
+        self.world = world
+        self.ai = interface
+        cfg = world.config
+        self.robot_cfg = cfg.robot
+        self.T_flange_tip_nominal = compose(cfg.tool.T_flange_tmac_nominal, _translation(cfg.tool.p_tmac_tip))
+        self.T_robot_tip = cfg.robot.home.copy()  # what the controller believes ($POS_ACT_MES)
+        self.rng = np.random.default_rng(seed)
+        self._jitter = np.eye(4)
+        self._targets: asyncio.Queue[RobotTarget] = asyncio.Queue()
+        self._task: asyncio.Task[None] | None = None
+        self._report_listeners: list[Callable[[MoveReport], None]] = []
+        self.reports: list[MoveReport] = []
+        self.stopped_reason = ""
+        #: Fault injection: HALT is ignored by the probing move (a probe that never touches).
+        self.ignore_halt = False
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    async def start(self) -> None:
+        """Run the robot program."""
+        self._update_world()
+        self._task = asyncio.create_task(self._program(), name="sim-robot")
+
+    async def stop(self) -> None:
+        """Stop the program ($OUT[2] drops)."""
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        self.ai.set_robot_output(2, False)
+        self.ai.set_robot_output(3, False)
+
+    def submit(self, target: RobotTarget) -> None:
+        """A target arrived on the stream (call on the robot's event loop)."""
+        self._targets.put_nowait(target)
+
+    def add_report_listener(self, listener: Callable[[MoveReport], None]) -> None:
+        """Call `listener(MoveReport)` after every move."""
+        self._report_listeners.append(listener)
+
+    # -- poses ---------------------------------------------------------------------------------
+    def physical_flange(self, T_robot_tip: Transform) -> Transform:
+        """Physical T_robot_flange for a nominal TCP pose (accuracy error and repeatability)."""
+        T_robot_flange_nominal = compose(T_robot_tip, invert(self.T_flange_tip_nominal))
+        return compose(self.robot_cfg.T_error, T_robot_flange_nominal, self._jitter)
+
+    def pose_act_mes(self) -> tuple[float, float, float, float, float, float]:
+        """$POS_ACT_MES: the controller's TCP pose (KUKA X, Y, Z, A, B, C)."""
+        return to_kuka(self.T_robot_tip)
+
+    def reachable(self, T_robot_tip: Transform) -> bool:
+        """Is the flange within reach of the shoulder (a coarse KR 8 R1620 envelope)?"""
+        T_robot_flange = compose(T_robot_tip, invert(self.T_flange_tip_nominal))
+        return bool(np.linalg.norm(T_robot_flange[:3, 3] - self.robot_cfg.p_robot_shoulder) <= self.robot_cfg.reach)
+
+    def _update_world(self) -> bool:
+        return self.world.set_flange(self.physical_flange(self.T_robot_tip), self.clock.now())
+
+    def _draw_jitter(self) -> None:
+        sigma = self.robot_cfg.repeatability / 3.6
+        self._jitter = _translation(self.rng.normal(0.0, sigma, 3))
+
+    # -- the KRL program -------------------------------------------------------------------------
+    async def _program(self) -> None:
+        self.ai.set_robot_output(2, True)  # $OUT[2] = TRUE: program active
+        while True:
+            target = await self._targets.get()
+            await self._wait(lambda: self.ai.robot_input(1) or not self._targets.empty())
+            if not self._targets.empty():
+                continue  # a newer target superseded this one before go
+            report = await self._execute(target)
+            self.reports.append(report)
+            for listener in list(self._report_listeners):
+                listener(report)
+            if report.status in ("rejected", "aborted"):
+                continue  # no stationary point: $OUT[3] stays low
+            self.ai.set_robot_output(3, True)  # $OUT[3] = TRUE: position reached
+            await self._wait(lambda: not self.ai.robot_input(1))
+            self.ai.set_robot_output(3, False)
+
+    async def _wait(self, condition: Callable[[], bool]) -> None:
+        while not condition():
+            await self.clock.sleep(self.cycle)
+
+    def _report(self, target: RobotTarget, status: str, touch: float | None = None, message: str = "") -> MoveReport:
+        return MoveReport(target.seq, status, self.pose_act_mes(), self.clock.now(), touch, message)
+
+    def _go_lost(self) -> str:
+        if not self.ai.watchdog:
+            return "WATCHDOG low"
+        if not self.ai.robot_input(1):
+            return "confirmed go dropped"
+        return ""
+
+    async def _execute(self, target: RobotTarget) -> MoveReport:
+        T_goal = from_kuka(*target.pose)
+        if not self.reachable(T_goal):
+            return self._report(target, "rejected", message="target out of reach of the KR 8 R1620")
+        if target.probing and target.approach is None:
+            return self._report(target, "rejected", message="a probing move needs an approach direction")
+        status, touch = await self._lin(T_goal)
+        if status != "reached" or not target.probing:
+            return self._report(target, status, touch, self.stopped_reason)
+        status, touch = await self._probe(np.asarray(target.approach, dtype=np.float64))
+        return self._report(target, status, touch, self.stopped_reason)
+
+    async def _lin(self, T_goal: Transform) -> tuple[str, float | None]:
+        T_start = self.T_robot_tip.copy()
+        distance = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
+        rotations = Rotation.from_matrix(np.stack([T_start[:3, :3], T_goal[:3, :3]]))
+        angle = math.degrees((rotations[0].inv() * rotations[1]).magnitude())
+        duration = max(distance / self.robot_cfg.linear_speed, angle / self.angular_speed)
+        steps = max(1, math.ceil(duration / self.cycle))
+        slerp = Slerp([0.0, 1.0], rotations)
+        t_next = self.clock.now()
+        for k in range(1, steps + 1):
+            lost = self._go_lost()
+            if lost:
+                self.stopped_reason = lost
+                return "aborted", None
+            if not self.ai.halt and not self.ignore_halt:
+                self.stopped_reason = "HALT fell during a positioning move (collision)"
+                return "touched", self.clock.now()
+            s = k / steps
+            T = np.eye(4)
+            T[:3, :3] = slerp([s]).as_matrix()[0]
+            T[:3, 3] = (1 - s) * T_start[:3, 3] + s * T_goal[:3, 3]
+            self.T_robot_tip = T
+            self._update_world()
+            t_next += self.cycle
+            await self.clock.sleep_until(t_next)
+        self.T_robot_tip = T_goal.copy()
+        self._draw_jitter()  # the stop point scatters within the repeatability
+        self._update_world()
+        self.stopped_reason = ""
+        return "reached", None
+
+    async def _probe(self, approach: NDArray[np.float64]) -> tuple[str, float | None]:
+        norm = float(np.linalg.norm(approach))
+        if norm == 0:
+            return "rejected", None
+        step = approach / norm * self.probe_step  # two axes: 0.05 / sqrt(2) = 0.035 mm each
+        t_start = self.clock.now()
+        t_next = t_start
+        while True:
+            # HALT and the 4 s timer are ORed, as in the source's RSI object.
+            if not self.ai.halt and not self.ignore_halt:
+                self.stopped_reason = ""
+                return "touched", self.ai.halt_log[-1][0] if self.ai.halt_log else self.clock.now()
+            if self.clock.now() - t_start >= self.probe_timeout:
+                self.stopped_reason = f"probing timed out after {self.probe_timeout:g} s without HALT"
+                return "probe_timeout", None
+            lost = self._go_lost()
+            if lost:
+                self.stopped_reason = lost
+                return "aborted", None
+            self.T_robot_tip = self.T_robot_tip.copy()
+            self.T_robot_tip[:3, 3] += step
+            self._update_world()
+            t_next += self.cycle
+            await self.clock.sleep_until(t_next)
+
+
+def _translation(p: NDArray[np.float64] | tuple[float, float, float]) -> Transform:
+    T = np.eye(4)
+    T[:3, 3] = np.asarray(p, dtype=np.float64)
+    return T

@@ -1,0 +1,86 @@
+"""The simulated robot's end of the pose stream over Zenoh (EthernetKRL in a real cell).
+
+    <prefix>/target  gateway -> robot  {"seq", "pose": [x,y,z,a,b,c], "approach": [dx,dy,dz] | null, "probing"}
+    <prefix>/state   robot -> gateway  {"seq", "status", "pose_act_mes": [x,y,z,a,b,c], "cell_time",
+                                        "touch_cell_time": float | null, "message"}
+
+JSON, one sample per message, published with CongestionControl.BLOCK (a report must not drop).
+The gateway's codec is gateway/robot/wire.py; tests check the two agree.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+from dataclasses import asdict
+
+import zenoh
+
+from sim_devices.robot.robot import MoveReport, RobotTarget, SimRobot
+
+log = logging.getLogger(__name__)
+DEFAULT_PREFIX = "cell/robot"
+
+
+def decode_target(payload: bytes) -> RobotTarget:
+    """A target message -> RobotTarget (ValueError when malformed)."""
+    doc = json.loads(payload)
+    pose = tuple(float(v) for v in doc["pose"])
+    if len(pose) != 6:
+        raise ValueError("pose needs 6 numbers")
+    approach = doc.get("approach")
+    approach_t = None if approach is None else tuple(float(v) for v in approach)
+    if approach_t is not None and len(approach_t) != 3:
+        raise ValueError("approach needs 3 numbers")
+    return RobotTarget(int(doc["seq"]), pose, approach_t, bool(doc.get("probing", False)))  # type: ignore[arg-type]
+
+
+def encode_report(report: MoveReport) -> bytes:
+    """MoveReport -> state message bytes."""
+    return json.dumps(asdict(report)).encode()
+
+
+class RobotStreamServer:
+    """Subscribes to targets for a SimRobot and publishes its move reports."""
+
+    def __init__(self, robot: SimRobot, session: zenoh.Session, prefix: str = DEFAULT_PREFIX) -> None:
+        self.robot = robot
+        self.session = session
+        self.prefix = prefix
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._subscriber: zenoh.Subscriber | None = None
+        self._publisher: zenoh.Publisher | None = None
+        self.rejected_messages = 0
+
+    async def start(self) -> None:
+        """Declare the subscriber and the publisher."""
+        self._loop = asyncio.get_running_loop()
+        self._publisher = self.session.declare_publisher(
+            f"{self.prefix}/state", congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._subscriber = self.session.declare_subscriber(f"{self.prefix}/target", self._on_sample)
+        self.robot.add_report_listener(self._publish)
+
+    async def stop(self) -> None:
+        """Undeclare."""
+        if self._subscriber is not None:
+            self._subscriber.undeclare()
+            self._subscriber = None
+        if self._publisher is not None:
+            self._publisher.undeclare()
+            self._publisher = None
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:  # zenoh thread
+        try:
+            target = decode_target(sample.payload.to_bytes())
+        except (ValueError, KeyError, TypeError) as exc:
+            self.rejected_messages += 1
+            log.warning("robot stream: malformed target ignored: %s", exc)
+            return
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.call_soon_threadsafe(self.robot.submit, target)
+
+    def _publish(self, report: MoveReport) -> None:
+        if self._publisher is not None:
+            self._publisher.put(encode_report(report))

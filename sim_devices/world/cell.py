@@ -1,0 +1,91 @@
+"""Factory for the simulated cell's robot side: world + Automation Interface + robot + stream.
+
+The composition root calls `build_sim_cell(...)` and `await cell.start()`; the gateway then
+reaches the Automation Interface through the chosen I/O exposure (Modbus TCP module, CANopen
+node on a CAN channel, or in-process via `cell.interface` for the virtual backend) and the robot
+through Zenoh keys `<prefix>/target` and `<prefix>/state`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import zenoh
+
+from gateway.clock import Clock
+from gateway.zenoh_session import ZenohEndpoints, open_session
+from sim_devices.automation_interface.interface import AutomationInterface
+from sim_devices.robot.robot import SimRobot
+from sim_devices.robot.stream import DEFAULT_PREFIX, RobotStreamServer
+from sim_devices.world.config import WorldConfig, load_world
+from sim_devices.world.world import World
+
+
+@dataclass
+class SimCell:
+    """The running simulated robot side of the cell."""
+
+    world: World
+    interface: AutomationInterface
+    robot: SimRobot
+    stream: RobotStreamServer
+    session: zenoh.Session
+    exposures: list = field(default_factory=list)  #: ModbusIOModule / SimCanopenIONode
+    owns_session: bool = True
+
+    async def start(self) -> None:
+        """Start the Automation Interface, its wire exposures, the robot and the stream."""
+        await self.interface.start()
+        for exposure in self.exposures:
+            await exposure.start()
+        await self.stream.start()
+        await self.robot.start()
+
+    async def stop(self) -> None:
+        """Stop everything in reverse order."""
+        await self.robot.stop()
+        await self.stream.stop()
+        for exposure in reversed(self.exposures):
+            await exposure.stop()
+        await self.interface.stop()
+        if self.owns_session:
+            self.session.close()
+
+
+def build_sim_cell(
+    world_config: WorldConfig | str | None,
+    clock: Clock,
+    zenoh_endpoints: ZenohEndpoints | None = None,
+    *,
+    session: zenoh.Session | None = None,
+    modbus: tuple[str, int] | None = None,
+    canopen: tuple[str, int] | None = None,
+    canopen_interface: str = "virtual",
+    prefix: str = DEFAULT_PREFIX,
+    seed: int | None = 0,
+) -> SimCell:
+    """Build (not start) the simulated world, Automation Interface, robot and pose stream.
+
+    `modbus=(host, port)` exposes the Automation Interface as a Modbus TCP I/O module;
+    `canopen=(channel, node_id)` as a CiA 401 node. Give either an open Zenoh `session` or the
+    `zenoh_endpoints` to open one.
+    """
+    config = world_config if isinstance(world_config, WorldConfig) else load_world(world_config)
+    world = World(config)
+    interface = AutomationInterface(clock)
+    world.add_contact_listener(lambda touching, _t: interface.set_contact(touching))
+    robot = SimRobot(clock, world, interface, seed=seed)
+    owns = session is None
+    if session is None:
+        session = open_session(zenoh_endpoints or ZenohEndpoints())
+    stream = RobotStreamServer(robot, session, prefix)
+    exposures: list = []
+    if modbus is not None:
+        from sim_devices.automation_interface.modbus_module import ModbusIOModule
+
+        exposures.append(ModbusIOModule(interface, modbus[0], modbus[1]))
+    if canopen is not None:
+        from sim_devices.automation_interface.canopen_node import SimCanopenIONode
+
+        exposures.append(SimCanopenIONode(interface, clock, canopen[1], canopen[0], canopen_interface))
+    return SimCell(world, interface, robot, stream, session, exposures, owns)
