@@ -127,7 +127,7 @@ class ModbusRemoteIO(DigitalIO):
                 rr = await client.read_discrete_inputs(
                     DISCRETE_INPUT_BASE, count=len(INPUT_LINES), device_id=self.device_id
                 )
-            except (ModbusException, OSError, asyncio.TimeoutError) as exc:
+            except (TimeoutError, ModbusException, OSError) as exc:
                 raise IOLinkError(
                     f"Modbus I/O module {self.host}:{self.port} did not answer a read of the inputs ({exc}); "
                     "check the cable and the module's power"
@@ -149,7 +149,7 @@ class ModbusRemoteIO(DigitalIO):
         async with self._lock:
             try:
                 rr = await client.write_coils(COIL_BASE, bits, device_id=self.device_id)
-            except (ModbusException, OSError, asyncio.TimeoutError) as exc:
+            except (TimeoutError, ModbusException, OSError) as exc:
                 raise IOLinkError(
                     f"Modbus I/O module {self.host}:{self.port} did not acknowledge the output write ({exc})"
                 ) from exc

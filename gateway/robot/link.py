@@ -179,7 +179,8 @@ class RobotLink:
             self._publisher.put(encode_target(seq, pose, approach, probing))
             await self.io.write(CONFIRMED_GO, True)
             await self.go_given()
-            budget = (timeout if timeout is not None else self.move_timeout) + (self.probing_allowance if probing else 0)
+            budget = timeout if timeout is not None else self.move_timeout
+            budget += self.probing_allowance if probing else 0.0
             report = await self._guarded(asyncio.shield(report_future), budget,
                                          f"robot did not report move {seq}")
             if report.status in ("rejected", "aborted"):

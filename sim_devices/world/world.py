@@ -97,7 +97,7 @@ class World:
         """Nearest point on the nearest surface to a point, its normal and the surface name."""
         p = np.asarray(p_tracker, dtype=np.float64)
         for _ in range(5):  # Newton steps onto the zero level set
-            d, name = self.signed_distance(p)
+            d, _name = self.signed_distance(p)
             n = self.normal_at(p)
             p = p - d * n
         return p, self.normal_at(p), self.signed_distance(p)[1]

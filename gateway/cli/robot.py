@@ -1,0 +1,186 @@
+"""`gateway robot probe`: probe a surface of the simulated world and compare with ground truth.
+
+Starts the simulated world, Automation Interface and robot, connects the gateway's robot side
+to them (I/O over Modbus TCP, CANopen on a virtual CAN bus, or in-process; poses over Zenoh on
+loopback), moves the probe `--standoff` mm off the given point, probes along `--approach`, and
+prints the measured tip centre next to the ground-truth contact as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import itertools
+import os
+
+import numpy as np
+
+from gateway.cli.common import CliFailure, print_json
+from gateway.clock import make_clock
+from gateway.io.factory import IOConfig
+from gateway.robot.factory import build_robot_side
+from gateway.robot.link import RobotLinkError
+from gateway.robot.pose import KukaPose
+from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
+from protocol.transforms import apply, invert, rotate
+
+FRAMES = ("robot", "tracker", "table", "part")
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `robot` subcommand group."""
+    robot = subparsers.add_parser("robot", help="drive the (simulated) robot through the handshake")
+    sub = robot.add_subparsers(dest="robot_command", required=True, metavar="ACTION")
+    probe = sub.add_parser("probe", help="probe a surface of the simulated world; print measured vs true contact")
+    probe.add_argument("--x", type=float, required=True, help="nominal surface point x (mm)")
+    probe.add_argument("--y", type=float, required=True, help="nominal surface point y (mm)")
+    probe.add_argument("--z", type=float, required=True, help="nominal surface point z (mm)")
+    probe.add_argument("--frame", choices=FRAMES, default="table",
+                       help="frame of the point and the approach (default: table)")
+    probe.add_argument("--approach", default="-z",
+                       help="probing direction in that frame: +x, -y, -z ... or 'dx,dy,dz' (default -z)")
+    probe.add_argument("--standoff", type=float, default=10.0, help="start this far (mm) before the point")
+    probe.add_argument("--abc", default="180,0,0", help="tool orientation A,B,C in the robot frame (deg)")
+    probe.add_argument("--world", default="default", help="world: 'default', 'deviating' or a .toml path")
+    probe.add_argument("--io", choices=("modbus", "canopen", "virtual"), default="modbus",
+                       help="I/O backend between gateway and simulated Automation Interface")
+    probe.add_argument("--time-scale", type=float, default=10.0, help="cell time runs this much faster")
+    probe.add_argument("--seed", type=int, default=0, help="seed of the simulated noise")
+    probe.set_defaults(func=_probe)
+
+
+def parse_approach(text: str) -> np.ndarray:
+    """'+x', '-z' or 'dx,dy,dz' -> unit vector."""
+    t = text.strip().lower()
+    if len(t) == 2 and t[0] in "+-" and t[1] in _AXES:
+        v = np.array(_AXES[t[1]]) * (1.0 if t[0] == "+" else -1.0)
+    else:
+        try:
+            v = np.array([float(p) for p in t.split(",")])
+        except ValueError:
+            raise CliFailure(f"--approach {text!r}: give +x, -y, -z ... or three numbers 'dx,dy,dz'") from None
+        if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
+            raise CliFailure(f"--approach {text!r}: need three finite numbers, not all zero")
+    return v / np.linalg.norm(v)
+
+
+def at960_noise_sigma_mm(distance_mm: float) -> float:
+    """Per-axis sigma of the AT960 MPE U = 15 um + 6 um/m, taking U as 2 sigma."""
+    return (0.015 + 0.006 * distance_mm / 1000.0) / 2.0
+
+
+def _probe(args: argparse.Namespace) -> int:
+    abc = [float(v) for v in args.abc.split(",")] if args.abc else []
+    if len(abc) != 3:
+        raise CliFailure("--abc needs three angles A,B,C in degrees")
+    if not args.standoff > 0:
+        raise CliFailure("--standoff must be > 0 mm")
+    return asyncio.run(_run_probe(args, parse_approach(args.approach), tuple(abc)))
+
+
+_channels = itertools.count()
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: tuple[float, float, float]) -> int:
+    from sim_devices.world.cell import build_sim_cell
+
+    clock = make_clock(args.time_scale)
+    zport = _free_port()
+    gateway_session = open_session(ZenohEndpoints(listen=(loopback(zport),)))
+    kwargs: dict = {}
+    if args.io == "modbus":
+        mport = _free_port()
+        kwargs["modbus"] = ("127.0.0.1", mport)
+        io_config = IOConfig(backend="modbus", port=mport)
+    elif args.io == "canopen":
+        channel = f"gateway-robot-probe-{os.getpid()}-{next(_channels)}"
+        kwargs["canopen"] = (channel, 0x21)
+        io_config = IOConfig(backend="canopen", channel=channel, interface="virtual", node_id=0x21)
+    else:
+        io_config = IOConfig(backend="virtual")
+    sim = build_sim_cell(args.world, clock, ZenohEndpoints(connect=(loopback(zport),)), seed=args.seed, **kwargs)
+    world = sim.world
+    T_tracker_frame = {
+        "robot": world.T_tracker_robot, "tracker": np.eye(4),
+        "table": world.T_tracker_table, "part": world.T_tracker_part,
+    }[args.frame]
+    p_tracker = apply(T_tracker_frame, (args.x, args.y, args.z))
+    approach_tracker = rotate(T_tracker_frame, approach_frame)
+    T_robot_tracker = invert(world.T_tracker_robot)
+    start_centre = apply(T_robot_tracker, p_tracker - (args.standoff + world.tip_radius) * approach_tracker)
+    approach_robot = tuple(float(v) for v in rotate(T_robot_tracker, approach_tracker))
+    pose = KukaPose(*(float(v) for v in start_centre), *abc)
+
+    await sim.start()
+    side = build_robot_side(io_config, clock, gateway_session, device=sim.interface if args.io == "virtual" else None)
+    await side.start()
+    try:
+        await side.supervisor.wait_ready(timeout=10.0)
+        positioned = await side.link.move_to(pose)
+        result = await side.link.move_to(pose, approach=approach_robot, probing=True)
+    except TimeoutError:
+        raise CliFailure("the simulated Automation Interface did not become ready (WATCHDOG) within 10 s") from None
+    except RobotLinkError as exc:
+        raise CliFailure(f"robot: {exc}") from None
+    finally:
+        await side.stop()
+        await sim.stop()
+        gateway_session.close()
+
+    contact = world.last_contact if result.touched else None
+    measured = None
+    if result.touched and result.touch_cell_time is not None:
+        T_tracker_tmac = world.tmac_pose(result.touch_cell_time)
+        if T_tracker_tmac is not None:
+            tip = world.tip_centre_of(T_tracker_tmac)
+            rng = np.random.default_rng(args.seed)
+            tip_noisy = tip + rng.normal(0.0, at960_noise_sigma_mm(float(np.linalg.norm(tip))), 3)
+            measured = {
+                "tip_centre": tip_noisy,
+                "T_tracker_tmac": T_tracker_tmac,
+                "source": "world T-Mac pose at the touch + AT960 noise (U = 15 um + 6 um/m as 2 sigma); "
+                          "the tracker simulator is not integrated on this branch yet",
+            }
+    doc = {
+        "frame": "tracker",
+        "status": result.status,
+        "touched": result.touched,
+        "touch_cell_time": result.touch_cell_time,
+        "io_backend": args.io,
+        "robot": {
+            "start_pose": list(pose.as_tuple()),
+            "positioned_pos_act_mes": list(positioned.measured_tcp.as_tuple()),
+            "pos_act_mes_at_touch": list(result.measured_tcp.as_tuple()),
+            "approach_robot": list(approach_robot),
+        },
+        "measured": measured,
+        "ground_truth": None if contact is None else {
+            "surface": contact.surface,
+            "contact_point": contact.point,
+            "normal": contact.normal,
+            "tip_centre_at_contact": contact.tip_centre,
+            "tip_radius": world.tip_radius,
+        },
+    }
+    if measured is not None and contact is not None:
+        diff = measured["tip_centre"] - contact.tip_centre
+        doc["tip_centre_error_mm"] = float(np.linalg.norm(diff))
+        # signed distance of the measured centre from the true surface, minus the ball radius
+        doc["measured_surface_offset_mm"] = float(world.ball_clearance(measured["tip_centre"])[0])
+        doc["measured_contact_in_frame"] = apply(
+            invert(T_tracker_frame), measured["tip_centre"] - world.tip_radius * contact.normal
+        )
+    print_json(doc)
+    return 0 if result.touched else 1
+
+
+__all__ = ["at960_noise_sigma_mm", "parse_approach", "register"]
