@@ -39,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     probe.add_argument("--frame", choices=FRAMES, default="table",
                        help="frame of the point and the approach (default: table)")
     probe.add_argument("--approach", default="-z",
-                       help="probing direction in that frame: +x, -y, -z ... or 'dx,dy,dz' (default -z)")
+                       help="probing direction in that frame: --approach=-z, +x, ... or 'dx,dy,dz' (default -z)")
     probe.add_argument("--standoff", type=float, default=10.0, help="start this far (mm) before the point")
     probe.add_argument("--abc", default="180,0,0", help="tool orientation A,B,C in the robot frame (deg)")
     probe.add_argument("--world", default="default", help="world: 'default', 'deviating' or a .toml path")

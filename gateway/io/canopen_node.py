@@ -28,7 +28,7 @@ class CanopenIONode(DigitalIO):
     #: Cell seconds between two heartbeats the node is asked to produce.
     heartbeat_period = 0.1
     #: Cell seconds of heartbeat silence after which the node counts as lost.
-    heartbeat_timeout = 0.35
+    heartbeat_timeout = 1.0
     #: Cell seconds between checks of the heartbeat age.
     monitor_period = 0.02
     #: Wall seconds an SDO transfer may take (canopen's own timer runs on the wall clock).
@@ -114,7 +114,7 @@ class CanopenIONode(DigitalIO):
         self._bringing_up = True
         try:
             image = await asyncio.to_thread(self._bring_up_blocking, node)
-        except (SdoError, canopen.nmt.NmtError, OSError, IOLinkError) as exc:
+        except (SdoError, canopen.nmt.NmtError, OSError, RuntimeError, IOLinkError) as exc:
             self._set_link(False, f"CANopen node {self.node_id} bring-up failed: {exc}")
             return
         finally:

@@ -1,0 +1,54 @@
+"""Line logic of the simulated Automation Interface."""
+
+from __future__ import annotations
+
+from gateway.clock import ScaledClock
+from sim_devices.automation_interface import AutomationInterface
+from sim_devices.automation_interface.interface import HALT_BIT, HEARTBEAT_BIT, WATCHDOG_BIT
+from tests.gateway.io.waits import until
+
+
+async def test_watchdog_follows_heartbeat_and_falls_after_silence():
+    clock = ScaledClock(50)
+    ai = AutomationInterface(clock)
+    await ai.start()
+    try:
+        assert not ai.watchdog  # no heartbeat yet
+        ai.apply_output_image(1 << HEARTBEAT_BIT)
+        assert ai.watchdog and ai.input_image() >> WATCHDOG_BIT & 1
+        t_last = clock.now()
+        await until(lambda: not ai.watchdog, clock, timeout=3 * ai.watchdog_silence)
+        assert clock.now() - t_last >= ai.watchdog_silence
+        ai.apply_output_image(0)  # a toggle brings it back
+        assert ai.watchdog
+    finally:
+        await ai.stop()
+
+
+def test_dig_lines_are_mirrored_and_go_is_safe_without_watchdog():
+    ai = AutomationInterface(ScaledClock(50))
+    ai.set_robot_output(2, True)
+    ai.set_robot_output(3, True)
+    assert ai.input_image() & 0b11 == 0b11
+    ai.set_robot_output(7, True)  # not wired
+    assert ai.input_image() & 0b100 == 0
+    ai.apply_output_image(0b1)  # DIG OUT 1 without heartbeat ever seen
+    assert ai.dig_out(1) and not ai.robot_input(1)
+    ai.apply_output_image(0b1 | 1 << HEARTBEAT_BIT)
+    assert ai.robot_input(1)
+    ai.watchdog_forced_low = True
+    ai._check_watchdog()
+    assert not ai.robot_input(1)
+
+
+def test_halt_falls_on_contact_and_listeners_see_it():
+    ai = AutomationInterface(ScaledClock(50))
+    images = []
+    ai.add_input_listener(images.append)
+    assert ai.input_image() >> HALT_BIT & 1
+    ai.set_contact(True)
+    assert not ai.halt and not images[-1] >> HALT_BIT & 1
+    ai.set_contact(True)  # no duplicate event
+    assert len(images) == 1 and len(ai.halt_log) == 1
+    ai.set_contact(False)
+    assert ai.halt and images[-1] >> HALT_BIT & 1

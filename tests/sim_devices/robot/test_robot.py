@@ -1,0 +1,142 @@
+"""Simulated robot: probing increments, accuracy model, stops; driven in-process (no gateway)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gateway.clock import ScaledClock
+from protocol.transforms import compose, from_kuka, invert
+from sim_devices.automation_interface import AutomationInterface
+from sim_devices.automation_interface.interface import HEARTBEAT_BIT
+from sim_devices.robot import RobotTarget, SimRobot
+from sim_devices.robot.stream import decode_target, encode_report
+from sim_devices.world import World, load_world
+from tests.gateway.io.waits import until
+
+
+class Harness:
+    """Plays the gateway's part on the lines directly: heartbeat and confirmed go."""
+
+    def __init__(self, clock: ScaledClock, seed: int = 0) -> None:
+        self.clock = clock
+        self.world = World(load_world())
+        self.ai = AutomationInterface(clock)
+        self.world.add_contact_listener(lambda touching, _t: self.ai.set_contact(touching))
+        self.robot = SimRobot(clock, self.world, self.ai, seed=seed)
+        self._hb = False
+        self._go = False
+
+    def beat(self) -> None:
+        self._hb = not self._hb
+        self.ai.apply_output_image((1 << HEARTBEAT_BIT if self._hb else 0) | int(self._go))
+
+    def go(self, level: bool) -> None:
+        self._go = level
+        self.beat()
+
+    async def move(self, target: RobotTarget):
+        n = len(self.robot.reports)
+        self.robot.submit(target)
+        self.go(True)
+        while len(self.robot.reports) == n:
+            self.beat()
+            await self.clock.sleep(0.05)
+        report = self.robot.reports[-1]
+        self.go(False)
+        await until(lambda: not self.ai.input_image() & 0b10, self.clock)
+        return report
+
+
+async def _harness(seed: int = 0) -> Harness:
+    h = Harness(ScaledClock(20), seed)
+    await h.ai.start()
+    h.beat()
+    await h.robot.start()
+    return h
+
+
+async def _close(h: Harness) -> None:
+    await h.robot.stop()
+    await h.ai.stop()
+
+
+async def test_diagonal_probing_moves_0_035_mm_per_axis_per_cycle():
+    h = await _harness()
+    try:
+        start = (700.0, 0.0, 1000.0, 180.0, 0.0, 0.0)
+        await h.move(RobotTarget(1, start))
+        positions = []
+        h.world.add_contact_listener(lambda *_: None)
+        original = h.world.set_flange
+
+        def spy(T, t):
+            positions.append(h.robot.T_robot_tip[:3, 3].copy())
+            return original(T, t)
+
+        h.world.set_flange = spy
+        report = await h.move(RobotTarget(2, start, approach=(1.0, 1.0, 0.0), probing=True))
+        assert report.status == "probe_timeout"
+        steps = np.diff(np.array(positions), axis=0)[1:]  # the first update is the (zero-length) LIN to the start
+        assert np.allclose(steps[:, 0], 0.05 / math.sqrt(2), atol=1e-9)  # 0.035 mm per axis
+        assert np.allclose(steps[:, 1], 0.05 / math.sqrt(2), atol=1e-9)
+        assert np.allclose(steps[:, 2], 0.0, atol=1e-9)
+        assert len(steps) == pytest.approx(SimRobot.probe_timeout / SimRobot.cycle, abs=2)
+    finally:
+        await _close(h)
+
+
+async def test_accuracy_model_systematic_error_and_repeatability():
+    h = await _harness(seed=7)
+    try:
+        pose = (650.0, 100.0, 950.0, 180.0, 0.0, 0.0)
+        away = (700.0, -100.0, 1000.0, 180.0, 0.0, 0.0)
+        offsets = []
+        T_nominal_flange = compose(from_kuka(*pose), invert(h.robot.T_flange_tip_nominal))
+        expected = compose(h.world.config.robot.T_error, T_nominal_flange)
+        for k in range(12):
+            await h.move(RobotTarget(2 * k + 1, away))
+            report = await h.move(RobotTarget(2 * k + 2, pose))
+            assert report.pose_act_mes == pytest.approx(pose, abs=1e-9)  # $POS_ACT_MES is the nominal pose
+            physical = h.robot.physical_flange(from_kuka(*report.pose_act_mes))
+            offsets.append(physical[:3, 3] - expected[:3, 3])
+        offsets = np.array(offsets)
+        distances = np.linalg.norm(offsets - offsets.mean(axis=0), axis=1)
+        rp = distances.mean() + 3 * distances.std(ddof=1)
+        assert 0.015 < rp < 0.08  # ISO 9283 RP of the configured 0.04 mm, from 12 stops
+        # the systematic error is what the robot gets wrong on average
+        assert np.linalg.norm(offsets.mean(axis=0)) < 0.03
+    finally:
+        await _close(h)
+
+
+async def test_go_dropped_mid_move_stops_at_once():
+    h = await _harness()
+    try:
+        await h.move(RobotTarget(1, (700.0, -200.0, 1000.0, 180.0, 0.0, 0.0)))
+        h.robot.submit(RobotTarget(2, (700.0, 250.0, 1000.0, 180.0, 0.0, 0.0)))
+        h.go(True)
+        await h.clock.sleep(0.5)
+        h.go(False)
+        await until(lambda: h.robot.reports[-1].seq == 2, h.clock)
+        report = h.robot.reports[-1]
+        assert report.status == "aborted" and "confirmed go" in report.message
+        assert -200.0 < report.pose_act_mes[1] < 250.0
+        assert not h.ai.input_image() & 0b10  # no position reached for an aborted move
+    finally:
+        await _close(h)
+
+
+def test_stream_codecs_agree_with_the_gateway():
+    from gateway.robot.pose import KukaPose
+    from gateway.robot.wire import decode_report, encode_target
+    from sim_devices.robot.robot import MoveReport
+
+    target = decode_target(encode_target(5, KukaPose(1, 2, 3, 4, 5, 6), (0.0, 0.0, -1.0), True))
+    assert target == RobotTarget(5, (1, 2, 3, 4, 5, 6), (0.0, 0.0, -1.0), True)
+    report = decode_report(encode_report(MoveReport(5, "touched", (1, 2, 3, 4, 5, 6), 9.5, 9.4, "")))
+    assert report.seq == 5 and report.pose_act_mes == KukaPose(1, 2, 3, 4, 5, 6) and report.touch_cell_time == 9.4
+    with pytest.raises(ValueError):
+        decode_target(b'{"seq": 1, "pose": [1, 2]}')
