@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
 from gateway.clock import ScaledClock
@@ -87,7 +89,7 @@ async def test_heartbeat_toggles_and_waits_time_out():
     try:
         await clock.sleep(5 * supervisor.heartbeat_period)
         toggles = [image >> output_bit(Line.HEARTBEAT) & 1 for image in module.output_history]
-        assert sum(a != b for a, b in zip(toggles, toggles[1:], strict=False)) >= 3
+        assert sum(a != b for a, b in itertools.pairwise(toggles)) >= 3
         with pytest.raises(IOTimeout, match="dig_in_2 did not go high"):
             await io.wait_for_level(Line.DIG_IN_2, True, timeout=0.1)
         with pytest.raises(ValueError, match="not an output"):
