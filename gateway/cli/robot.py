@@ -125,6 +125,7 @@ async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: 
     await side.start()
     try:
         await side.supervisor.wait_ready(timeout=10.0)
+        await side.link.wait_stream_ready()
         positioned = await side.link.move_to(pose)
         result = await side.link.move_to(pose, approach=approach_robot, probing=True)
     except TimeoutError:

@@ -86,6 +86,8 @@ class RobotLink:
     move_timeout = 30.0
     #: Extra cell seconds allowed for a probing move (the robot gives up after 4 s).
     probing_allowance = 5.0
+    #: Cell seconds to wait for the supervisor's reason when the robot reports an abort first.
+    fault_grace = 0.5
 
     def __init__(
         self, io: DigitalIO, supervisor: AutomationInterfaceSupervisor, session: zenoh.Session,
@@ -117,6 +119,17 @@ class RobotLink:
         )
         self._subscriber = self.session.declare_subscriber(f"{self.prefix}/state", self._on_sample)
         self._remove_fault_observer = self.supervisor.on_fault(self._on_fault)
+
+    async def wait_stream_ready(self, timeout: float = 5.0) -> None:
+        """Wait until the robot's target subscriber is matched (RobotLinkError after `timeout` cell s)."""
+        start = self.clock.now()
+        while self._publisher is None or not self._publisher.matching_status.matching:
+            if self.clock.now() - start > timeout:
+                raise RobotLinkError(
+                    f"no robot subscribes to {self.prefix}/target after {timeout:g} s; "
+                    "check that the robot stream is running and the Zenoh endpoints match"
+                )
+            await self.clock.sleep(0.01)
 
     async def stop(self) -> None:
         """Undeclare the stream."""
@@ -183,8 +196,13 @@ class RobotLink:
             budget += self.probing_allowance if probing else 0.0
             report = await self._guarded(asyncio.shield(report_future), budget,
                                          f"robot did not report move {seq}")
-            if report.status in ("rejected", "aborted"):
-                raise RobotLinkError(f"robot {report.status} move {seq}: {report.message or 'no reason given'}")
+            if report.status == "aborted":
+                # The robot saw WATCHDOG / go drop first; give the supervisor a moment to name the fault.
+                await asyncio.wait({self._fault}, timeout=self.clock.to_wall(self.fault_grace))
+                reason = self._fault.result() if self._fault.done() else report.message or "no reason given"
+                raise RobotLinkAborted(f"move aborted: robot stopped move {seq} ({report.message}); {reason}")
+            if report.status == "rejected":
+                raise RobotLinkError(f"robot rejected move {seq}: {report.message or 'no reason given'}")
             await self._guarded(self.io.wait_for_level(POSITION_REACHED, True, None), self.handshake_timeout,
                                 "robot reported but position reached (DIG IN 2) did not rise")
             await self.position_reached()

@@ -34,7 +34,7 @@ class AutomationInterface:
     """Digital lines of the simulated Automation Interface (device side of every I/O backend)."""
 
     #: Cell seconds without a HEARTBEAT toggle after which WATCHDOG falls.
-    watchdog_silence = 1.0
+    watchdog_silence = 2.0
     #: Cell seconds between two checks of the heartbeat age.
     check_period = 0.01
 

@@ -218,14 +218,16 @@ class SimRobot:
         if norm == 0:
             return "rejected", None
         step = approach / norm * self.probe_step  # two axes: 0.05 / sqrt(2) = 0.035 mm each
-        t_start = self.clock.now()
-        t_next = t_start
+        t_next = self.clock.now()
+        # The RSI timer counts interpolation cycles, so a late cycle does not shorten the 4 s.
+        max_cycles = round(self.probe_timeout / self.cycle)
+        cycles = 0
         while True:
             # HALT and the 4 s timer are ORed, as in the source's RSI object.
             if not self.ai.halt and not self.ignore_halt:
                 self.stopped_reason = ""
                 return "touched", self.ai.halt_log[-1][0] if self.ai.halt_log else self.clock.now()
-            if self.clock.now() - t_start >= self.probe_timeout:
+            if cycles >= max_cycles:
                 self.stopped_reason = f"probing timed out after {self.probe_timeout:g} s without HALT"
                 return "probe_timeout", None
             lost = self._go_lost()
@@ -235,6 +237,7 @@ class SimRobot:
             self.T_robot_tip = self.T_robot_tip.copy()
             self.T_robot_tip[:3, 3] += step
             self._update_world()
+            cycles += 1
             t_next += self.cycle
             await self.clock.sleep_until(t_next)
 

@@ -46,6 +46,7 @@ async def running_cell(factor: float = 10.0, world: str = "default") -> AsyncIte
     await side.start()
     try:
         await until(lambda: side.supervisor.ready, clock)
+        await side.link.wait_stream_ready()
         yield Cell(clock, sim, side)
     finally:
         await side.stop()

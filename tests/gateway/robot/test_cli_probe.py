@@ -13,7 +13,7 @@ from gateway.cli.robot import at960_noise_sigma_mm, parse_approach
 @pytest.mark.parametrize("io", ["modbus", "canopen"])
 def test_probe_prints_measured_tip_next_to_ground_truth(io, capsys):
     code = main(["robot", "probe", "--x", "100", "--y", "-100", "--z", "0", "--approach=-z", "--io", io,
-                 "--time-scale", "20"])
+                 "--time-scale", "10"])
     doc = json.loads(capsys.readouterr().out)
     assert code == 0 and doc["touched"] and doc["ground_truth"]["surface"] == "table"
     # measured tip centre = true centre at the touch (<= one 0.05 mm step) + tracker noise (a few um)
@@ -24,7 +24,7 @@ def test_probe_prints_measured_tip_next_to_ground_truth(io, capsys):
 
 def test_probe_cylinder_wall_of_deviating_part(capsys):
     code = main(["robot", "probe", "--frame", "part", "--x", "30", "--y", "0", "--z", "15", "--approach=+x",
-                 "--world", "deviating", "--io", "virtual", "--time-scale", "20"])
+                 "--world", "deviating", "--io", "virtual", "--time-scale", "10"])
     doc = json.loads(capsys.readouterr().out)
     assert code == 0 and doc["ground_truth"]["surface"] == "cylinder"
     # inside diameter 59.6 (not 60): the wall is met near x = 29.8 (tilt 1.2 deg moves it by ~0.1 mm here)

@@ -60,7 +60,7 @@ async def test_probe_into_free_air_times_out_after_4_s():
         assert result.status == "probe_timeout" and not result.touched and result.touch_cell_time is None
         steps = SimRobot.probe_timeout / SimRobot.cycle
         travel = float(np.linalg.norm(result.measured_tcp.position - pose.position))
-        assert abs(travel - steps * SimRobot.probe_step) <= 2 * SimRobot.probe_step
+        assert travel == pytest.approx(round(steps) * SimRobot.probe_step, abs=1e-6)
         assert not world.contacts
 
 

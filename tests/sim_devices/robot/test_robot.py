@@ -83,7 +83,7 @@ async def test_diagonal_probing_moves_0_035_mm_per_axis_per_cycle():
         assert np.allclose(steps[:, 0], 0.05 / math.sqrt(2), atol=1e-9)  # 0.035 mm per axis
         assert np.allclose(steps[:, 1], 0.05 / math.sqrt(2), atol=1e-9)
         assert np.allclose(steps[:, 2], 0.0, atol=1e-9)
-        assert len(steps) == pytest.approx(SimRobot.probe_timeout / SimRobot.cycle, abs=2)
+        assert len(steps) == round(SimRobot.probe_timeout / SimRobot.cycle)  # the RSI timer counts cycles
     finally:
         await _close(h)
 
