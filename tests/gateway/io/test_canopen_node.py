@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import itertools
 
 from gateway.clock import ScaledClock
@@ -45,6 +46,11 @@ async def test_nmt_start_sdo_pdo_and_heartbeat():
         # SDO: the gateway set the producer heartbeat time it monitors
         assert device.node.sdo[0x1017].raw == round(CanopenIONode.heartbeat_period * 1000)
         await until(lambda: io.last_nmt_state == "OPERATIONAL", clock, timeout=1.0)  # heartbeat monitored
+        # SDO upload from the gateway side reads the live input image (0x6000:01)
+        ai.set_robot_output(3, True)
+        image = await asyncio.to_thread(lambda: io.node.sdo[0x6000][1].raw)
+        assert image == ai.input_image() and image & 0b10
+        ai.set_robot_output(3, False)
         # TPDO on change: robot program active -> DIG IN 1
         ai.set_robot_output(2, True)
         event = await io.wait_for_edge(Line.DIG_IN_1, True, timeout=1.0)
