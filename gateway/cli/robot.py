@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import itertools
 import os
 
 import numpy as np
 
 from gateway.cli.common import CliFailure, print_json
+from gateway.cli.robot_tracker import tracker_available, tracker_probe
 from gateway.clock import make_clock
 from gateway.io.factory import IOConfig
 from gateway.robot.factory import build_robot_side
@@ -47,6 +49,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="I/O backend between gateway and simulated Automation Interface")
     probe.add_argument("--time-scale", type=float, default=10.0, help="cell time runs this much faster")
     probe.add_argument("--seed", type=int, default=0, help="seed of the simulated noise")
+    probe.add_argument("--tracker-mode", choices=("fast", "standard", "precise"), default="standard",
+                       help="stationary measurement of the simulated tracker (0.5 / 2 / 5 s)")
+    probe.add_argument("--no-tracker", action="store_true",
+                       help="skip the simulated tracker: world T-Mac pose + AT960-like noise instead")
     probe.set_defaults(func=_probe)
 
 
@@ -93,6 +99,8 @@ def _free_port() -> int:
 async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: tuple[float, float, float]) -> int:
     from sim_devices.world.cell import build_sim_cell
 
+    use_tracker = tracker_available() and not args.no_tracker
+
     clock = make_clock(args.time_scale)
     zport = _free_port()
     gateway_session = open_session(ZenohEndpoints(listen=(loopback(zport),)))
@@ -123,13 +131,22 @@ async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: 
     await sim.start()
     side = build_robot_side(io_config, clock, gateway_session, device=sim.interface if args.io == "virtual" else None)
     await side.start()
+    measured = None
     try:
-        await side.supervisor.wait_ready(timeout=10.0)
-        await side.link.wait_stream_ready()
-        positioned = await side.link.move_to(pose)
-        result = await side.link.move_to(pose, approach=approach_robot, probing=True)
+        async with contextlib.AsyncExitStack() as stack:
+            tracker = None
+            if use_tracker:
+                tracker = await stack.enter_async_context(
+                    tracker_probe(world, clock, gateway_session, sim.session, args.seed))
+            await side.supervisor.wait_ready(timeout=10.0)
+            await side.link.wait_stream_ready()
+            positioned = await side.link.move_to(pose)
+            result = await side.link.move_to(pose, approach=approach_robot, probing=True)
+            if tracker is not None and result.touched:
+                # the robot stands at the touch: a stationary measurement of the T-Mac there
+                measured = await tracker.tip_centre(world.p_tmac_tip, args.tracker_mode)
     except TimeoutError:
-        raise CliFailure("the simulated Automation Interface did not become ready (WATCHDOG) within 10 s") from None
+        raise CliFailure("the simulated cell did not become ready (WATCHDOG, tracker) within 10 s") from None
     except RobotLinkError as exc:
         raise CliFailure(f"robot: {exc}") from None
     finally:
@@ -138,8 +155,7 @@ async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: 
         gateway_session.close()
 
     contact = world.last_contact if result.touched else None
-    measured = None
-    if result.touched and result.touch_cell_time is not None:
+    if measured is None and result.touched and result.touch_cell_time is not None:
         T_tracker_tmac = world.tmac_pose(result.touch_cell_time)
         if T_tracker_tmac is not None:
             tip = world.tip_centre_of(T_tracker_tmac)
@@ -148,8 +164,8 @@ async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: 
             measured = {
                 "tip_centre": tip_noisy,
                 "T_tracker_tmac": T_tracker_tmac,
-                "source": "world T-Mac pose at the touch + AT960 noise (U = 15 um + 6 um/m as 2 sigma); "
-                          "the tracker simulator is not integrated on this branch yet",
+                "source": "world T-Mac pose at the touch + AT960-like noise (U = 15 um + 6 um/m as 2 sigma)"
+                          + ("" if use_tracker else "; the tracker simulator is not installed or was skipped"),
             }
     doc = {
         "frame": "tracker",

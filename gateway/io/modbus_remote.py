@@ -95,6 +95,7 @@ class ModbusRemoteIO(DigitalIO):
         try:
             ok = await self._client.connect()
         except (OSError, ModbusException):
+            _reraise_cancellation()
             ok = False
         if not ok:
             self._set_link(False, f"cannot connect to Modbus I/O module at {self.host}:{self.port}")
@@ -128,6 +129,7 @@ class ModbusRemoteIO(DigitalIO):
                     DISCRETE_INPUT_BASE, count=len(INPUT_LINES), device_id=self.device_id
                 )
             except (TimeoutError, ModbusException, OSError) as exc:
+                _reraise_cancellation()
                 raise IOLinkError(
                     f"Modbus I/O module {self.host}:{self.port} did not answer a read of the inputs ({exc}); "
                     "check the cable and the module's power"
@@ -150,8 +152,16 @@ class ModbusRemoteIO(DigitalIO):
             try:
                 rr = await client.write_coils(COIL_BASE, bits, device_id=self.device_id)
             except (TimeoutError, ModbusException, OSError) as exc:
+                _reraise_cancellation()
                 raise IOLinkError(
                     f"Modbus I/O module {self.host}:{self.port} did not acknowledge the output write ({exc})"
                 ) from exc
         if rr.isError():
             raise IOLinkError(f"Modbus I/O module {self.host}:{self.port} refused the output write: {rr}")
+
+
+def _reraise_cancellation() -> None:
+    """pymodbus turns a cancelled request into a ModbusException; keep the cancellation."""
+    task = asyncio.current_task()
+    if task is not None and task.cancelling():
+        raise asyncio.CancelledError

@@ -72,6 +72,7 @@ class AutomationInterfaceSupervisor:
         self._heartbeat_task: asyncio.Task[None] | None = None
         self._removers: list[Callable[[], None]] = []
         self._pending: set[asyncio.Task[None]] = set()
+        self._stopping = False
         self.state: str = ""
         self.machine = Machine(
             model=self, **SUPERVISOR_TABLE.machine_kwargs(), auto_transitions=False,
@@ -123,12 +124,14 @@ class AutomationInterfaceSupervisor:
     # -- lifecycle -----------------------------------------------------------------------------
     async def start(self) -> None:
         """Start listening and heartbeating (the DigitalIO must be started by the caller)."""
+        self._stopping = False
         self._removers = [self.io.add_edge_listener(self._on_edge), self.io.add_link_listener(self._on_link)]
         self._heartbeat_task = asyncio.create_task(self._heartbeat_loop(), name="ai-heartbeat")
         self._evaluate()
 
     async def stop(self) -> None:
         """Stop heartbeating (WATCHDOG will fall at the Automation Interface) and listening."""
+        self._stopping = True
         if self._heartbeat_task is not None:
             self._heartbeat_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -166,7 +169,7 @@ class AutomationInterfaceSupervisor:
     # -- internals -----------------------------------------------------------------------------
     async def _heartbeat_loop(self) -> None:
         level = False
-        while True:
+        while not self._stopping:
             level = not level
             with contextlib.suppress(IOLinkError):
                 await self.io.write(Line.HEARTBEAT, level)

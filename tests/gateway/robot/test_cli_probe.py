@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
 from gateway.cli.main import main
 from gateway.cli.robot import at960_noise_sigma_mm, parse_approach
+
+#: Bound of the measured tip-centre error: one 0.05 mm probing step of overtravel plus 4 sigma of
+#: the 3D tracker noise (AT960 MPE U = 15 um + 6 um/m at 2.5 m as 2 sigma per axis, a fast
+#: stationary result 1.6x noisier, and 0.01 deg orientation MPE over the 130 mm T-Mac -> tip lever).
+SIGMA_AXIS = math.hypot(1.6 * at960_noise_sigma_mm(2500.0), 1.6 * math.radians(0.01) / 2 * 130.0)
+TIP_TOLERANCE = 0.05 + 4 * math.sqrt(3) * SIGMA_AXIS
+SURFACE_TOLERANCE = 0.05 + 4 * SIGMA_AXIS
 
 
 @pytest.mark.parametrize("io", ["modbus", "canopen"])
@@ -17,9 +25,9 @@ def test_probe_prints_measured_tip_next_to_ground_truth(io, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert code == 0 and doc["touched"] and doc["ground_truth"]["surface"] == "table"
     # measured tip centre = true centre at the touch (<= one 0.05 mm step) + tracker noise (a few um)
-    assert doc["tip_centre_error_mm"] < 0.05 + 6 * at960_noise_sigma_mm(2500.0)
-    assert abs(doc["measured_surface_offset_mm"]) < 0.05 + 6 * at960_noise_sigma_mm(2500.0)
-    assert abs(doc["measured_contact_in_frame"][2]) < 0.06
+    assert doc["tip_centre_error_mm"] < TIP_TOLERANCE
+    assert abs(doc["measured_surface_offset_mm"]) < SURFACE_TOLERANCE
+    assert abs(doc["measured_contact_in_frame"][2]) < SURFACE_TOLERANCE
 
 
 def test_probe_cylinder_wall_of_deviating_part(capsys):
