@@ -1,0 +1,74 @@
+"""Input checks and small vector helpers shared by the fits."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gateway.metrology.errors import DegenerateGeometryError
+
+Points = NDArray[np.float64]
+Vector = NDArray[np.float64]
+
+
+def as_points(points: ArrayLike, min_count: int, feature: str) -> Points:
+    """Return points as a finite (n, 3) float64 array with at least `min_count` rows, else raise."""
+    try:
+        p = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DegenerateGeometryError(f"{feature}: points must be numbers in rows of x, y, z") from None
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise DegenerateGeometryError(f"{feature}: points must be an (n, 3) array of x, y, z, got shape {p.shape}")
+    if p.shape[0] < min_count:
+        raise DegenerateGeometryError(
+            f"{feature}: needs at least {min_count} points, got {p.shape[0]}; measure more points"
+        )
+    if not np.all(np.isfinite(p)):
+        bad = int(np.flatnonzero(~np.all(np.isfinite(p), axis=1))[0])
+        raise DegenerateGeometryError(f"{feature}: point {bad} is not finite (NaN or inf); remeasure or drop it")
+    return p
+
+
+def as_direction(v: ArrayLike, name: str) -> Vector:
+    """A unit 3-vector from `v`, refusing zero or non-finite input."""
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) == 0.0:
+        raise DegenerateGeometryError(f"{name} must be a finite non-zero 3-vector")
+    return a / np.linalg.norm(a)
+
+
+def orient(v: Vector, reference: ArrayLike | None) -> Vector:
+    """Flip v so it points along `reference`; without one, make its largest component positive."""
+    if reference is not None:
+        return -v if float(v @ np.asarray(reference, dtype=np.float64)) < 0 else v
+    return -v if v[int(np.argmax(np.abs(v)))] < 0 else v
+
+
+def tangent_basis(n: Vector) -> tuple[Vector, Vector]:
+    """Two unit vectors u, v with (u, v, n) right-handed and orthonormal."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
+def scatter(points: Points) -> tuple[Vector, NDArray[np.float64]]:
+    """Centroid and the 3x3 scatter matrix of centred points (two passes for accuracy far from the origin)."""
+    centroid = points.mean(axis=0)
+    q = points - centroid
+    centroid = centroid + q.mean(axis=0)
+    q = points - centroid
+    return centroid, q.T @ q
+
+
+def covariance_from_jacobian(J: NDArray[np.float64], residuals: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Parameter covariance s^2 (J^T J)^-1 with s^2 = SSR / (m - p); NaN when there is no redundancy."""
+    m, p = J.shape
+    H = J.T @ J
+    if m <= p:
+        return np.full((p, p), np.nan)
+    s2 = float(residuals @ residuals) / (m - p)
+    try:
+        return s2 * np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        return np.full((p, p), np.nan)
