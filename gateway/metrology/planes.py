@@ -24,7 +24,9 @@ def fit_plane(points: ArrayLike, up: ArrayLike | None = None) -> PlaneFit:
     centroid, S = scatter(p)
     eigenvalues, eigenvectors = np.linalg.eigh(S)
     if eigenvalues[2] <= 0.0 or np.sqrt(max(eigenvalues[1], 0.0) / eigenvalues[2]) < COLLINEAR_RATIO:
-        raise DegenerateGeometryError("plane: the points are collinear (or identical); probe points spread over the surface")
+        raise DegenerateGeometryError(
+            "plane: the points are collinear (or identical); probe points spread over the surface"
+        )
     normal = orient(eigenvectors[:, 0], up)
     q = p - centroid
     residuals = q @ normal

@@ -52,7 +52,9 @@ def levenberg_marquardt(
             except np.linalg.LinAlgError:
                 damping = max(1e-6, damping * 10.0)
                 if damping > 1e12:
-                    raise FitDidNotConvergeError(f"{feature}: singular normal equations; points do not determine it")
+                    raise FitDidNotConvergeError(
+                        f"{feature}: singular normal equations; the points do not determine it"
+                    ) from None
                 continue
             candidate = retract(state, delta)
             r_new, J_new = evaluate(candidate)

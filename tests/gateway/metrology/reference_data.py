@@ -67,7 +67,8 @@ def plane(n_points: int, rng: np.random.Generator, offset: Array, rms: float = 0
     normal = unit(np.array([0.3, -0.2, 0.93]))
     point = np.array([12.0, -40.0, 7.0]) + offset
     u, v = basis(normal)
-    xy = np.concatenate([rng.uniform(-80, 80, size=(n_points // 2, 2)), rng.normal(30, 5, size=(n_points - n_points // 2, 2))])
+    half = n_points // 2
+    xy = np.concatenate([rng.uniform(-80, 80, size=(half, 2)), rng.normal(30, 5, size=(n_points - half, 2))])
     feet = point + xy[:, :1] * u + xy[:, 1:] * v
 
     def jac(p: Array) -> Array:
