@@ -9,8 +9,8 @@ from gateway.metrology._points import as_points, covariance_from_jacobian, orien
 from gateway.metrology.errors import DegenerateGeometryError
 from gateway.metrology.results import LineFit, PlaneFit, stats
 
-#: sqrt(second / largest eigenvalue) of the scatter below this means the points are collinear.
-COLLINEAR_RATIO = 1e-9
+#: sqrt(second / largest scatter eigenvalue) below this means collinear (eigh is accurate to ~1e-8 here).
+COLLINEAR_RATIO = 1e-6
 
 
 def fit_plane(points: ArrayLike, up: ArrayLike | None = None) -> PlaneFit:

@@ -13,7 +13,7 @@ from gateway.metrology.solver import levenberg_marquardt
 Array = NDArray[np.float64]
 
 #: sqrt(smallest / largest scatter eigenvalue) below this means the points are coplanar.
-COPLANAR_RATIO = 1e-9
+COPLANAR_RATIO = 1e-6
 
 
 def algebraic_sphere(q: Array) -> tuple[Array, float]:
