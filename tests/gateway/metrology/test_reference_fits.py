@@ -113,7 +113,7 @@ def test_reference_is_the_optimum_for_an_independent_solver() -> None:
     a = cref.params["axis"]
     p0 = cref.params["point"] - cref.params["point"][2] / a[2] * a  # the axis point with z = 0
     x_ref = np.array([p0[0], p0[1], cref.params["radius"], a[0] / a[2], a[1] / a[2]])
-    sol = least_squares(cylinder_residuals, x_ref + [0.3, -0.2, 0.1, 0.01, -0.01], xtol=1e-15, ftol=1e-15,
+    sol = least_squares(cylinder_residuals, x_ref + np.array([0.3, -0.2, 0.1, 0.01, -0.01]), xtol=1e-15, ftol=1e-15,
                         gtol=1e-15).x
     assert np.max(np.abs(sol - x_ref)) < 1e-7
 
@@ -121,5 +121,5 @@ def test_reference_is_the_optimum_for_an_independent_solver() -> None:
 def test_a_perturbed_reference_is_detected() -> None:
     """The tolerance is tight enough to see a 1 um shift of the data (the test can fail)."""
     ref = rd.sphere(60, np.random.default_rng(4), np.zeros(3))
-    fit = fit_sphere(ref.points + [0.001, 0.0, 0.0])
+    fit = fit_sphere(ref.points + np.array([0.001, 0.0, 0.0]))
     assert np.max(np.abs(fit.center - ref.params["center"])) > 5 * LENGTH_TOL_MM
