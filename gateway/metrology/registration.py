@@ -49,7 +49,7 @@ SIGMA_POSITION_MM = 0.03
 #: Default standard deviation of one rotation residual component (robot + T-Mac), deg.
 SIGMA_ROTATION_DEG = 0.01
 #: A pose whose residual exceeds this many robust sigmas (chi, 3 degrees of freedom) is flagged.
-OUTLIER_SIGMAS = 4.0
+OUTLIER_SIGMAS = 4.5
 #: Minimum number of pose pairs per method.
 MIN_POSES = {"kabsch": 3, "chordal": 3, "joint": 3, "handeye": 4}
 
