@@ -44,12 +44,17 @@ def orient(v: Vector, reference: ArrayLike | None) -> Vector:
     return -v if v[int(np.argmax(np.abs(v)))] < 0 else v
 
 
+def cross3(a: Vector, b: Vector) -> Vector:
+    """Cross product of two 3-vectors (np.cross costs ~50 us per call; the fits call this per iteration)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def tangent_basis(n: Vector) -> tuple[Vector, Vector]:
     """Two unit vectors u, v with (u, v, n) right-handed and orthonormal."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(n, helper)
+    u = cross3(n, helper)
     u /= np.linalg.norm(u)
-    return u, np.cross(n, u)
+    return u, cross3(n, u)
 
 
 def scatter(points: Points) -> tuple[Vector, NDArray[np.float64]]:

@@ -12,9 +12,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gateway.metrology._points import as_points, covariance_from_jacobian, orient, scatter, tangent_basis
-from gateway.metrology.circles import fit_circle_3d, kasa_circle
+from gateway.metrology.circles import kasa_circle
 from gateway.metrology.errors import DegenerateGeometryError, FitDidNotConvergeError
-from gateway.metrology.planes import fit_line
+from gateway.metrology.planes import fit_line, fit_plane
 from gateway.metrology.results import CylinderFit, stats
 from gateway.metrology.solver import levenberg_marquardt
 
@@ -144,13 +144,14 @@ def _ring_starts(q: Array, rings: ArrayLike) -> list[tuple[Array, Array, float]]
         ring = q[labels == label]
         if ring.shape[0] < MIN_RING_POINTS:
             continue
-        try:
-            circle = fit_circle_3d(ring)
-        except (DegenerateGeometryError, FitDidNotConvergeError):
+        try:  # a start only: plane fit and algebraic circle in it, no iteration
+            plane = fit_plane(ring)
+            centre_offset, radius = _circle_across(ring - plane.point, plane.normal)[:2]
+        except (DegenerateGeometryError, np.linalg.LinAlgError):
             continue
-        centres.append(circle.center)
-        normals.append(circle.normal if not normals or circle.normal @ normals[0] >= 0 else -circle.normal)
-        radii.append(circle.radius)
+        centres.append(plane.point + centre_offset)
+        normals.append(plane.normal if not normals or plane.normal @ normals[0] >= 0 else -plane.normal)
+        radii.append(radius)
     if not centres:
         return []
     mean_normal = np.sum(normals, axis=0)
