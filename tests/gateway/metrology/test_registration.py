@@ -7,7 +7,7 @@ import pytest
 
 from gateway.metrology import DegenerateGeometryError, poses_needed, register_robot_tracker
 from protocol.transforms import apply, compose, from_kuka, invert, rotation_angle_deg, to_kuka
-from tests.gateway.metrology.pose_data import T_TRACKER_ROBOT, kuka_poses, pose_pairs
+from tests.gateway.metrology.pose_data import NOMINAL_TOOL, T_TRACKER_ROBOT, kuka_poses, pose_pairs
 
 #: Centre of the source's pose ranges in the robot frame: errors are judged where the robot works.
 WORKSPACE_CENTRE = np.array([342.0, 753.0, 857.0])
@@ -128,3 +128,15 @@ def test_bad_pose_input_is_refused() -> None:
         register_robot_tracker(robot, [sheared, *tracker[1:]], "joint")
     with pytest.raises(DegenerateGeometryError, match="positive"):
         poses_needed(register_robot_tracker(robot, tracker, "joint"), 0.0)
+
+
+def test_handeye_recovers_the_whole_nominal_tool_from_flange_poses() -> None:
+    """With flange poses (no tool configured) hand-eye finds the source's tool x -7, y 44.7, z 306.5, A 180, C 180."""
+    rng = np.random.default_rng(17)
+    tool = from_kuka(*NOMINAL_TOOL)
+    flange_rows = np.array([to_kuka(compose(from_kuka(*row), invert(tool))) for row in kuka_poses(30, rng)])
+    robot, tracker = pose_pairs(flange_rows, rng, T_tcp_tmac=tool)
+    result = register_robot_tracker(robot, tracker, "handeye")
+    assert np.linalg.norm(result.T_tcp_tmac[:3, 3] - tool[:3, 3]) < 0.05
+    assert rotation_angle_deg(result.T_tcp_tmac, tool) < 0.02
+    assert workspace_error_mm(result.T_tracker_robot) < 0.05
