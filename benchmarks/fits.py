@@ -8,7 +8,8 @@ origin (the tracker frame), and the sampling a probe gives:
 - plane: a 200 mm patch tilted 20 deg;
 - circle: a 30 mm radius circle in a plane tilted 10 deg, sampled on a 180 deg arc;
 - sphere: a 12.7 mm sphere sampled on its upper hemisphere;
-- cylinder: a 30 mm radius bore with its axis tilted 2 deg, three rings 9 mm apart (SPEC 6.2).
+- cylinder: a 30 mm radius bore with its axis tilted 2 deg, three rings 9 mm apart (SPEC 6.2),
+  random angles; cylinder-8x3 the same with the source's 24 points, 8 evenly spaced per ring.
 
 Baselines: scikit-spatial 10 (Plane.best_fit, Cylinder.best_fit) and the source's methods
 (plane by regressing z on x, y; circle centre = centroid, radius = mean distance to it;
@@ -76,7 +77,10 @@ def make_data(feature: str, n: int, rng: np.random.Generator) -> tuple[np.ndarra
     axis = np.array([math.sin(math.radians(2)), 0.0, math.cos(math.radians(2))])
     u, v = basis(axis)
     rings = np.arange(n) % 3
-    t = rng.uniform(0, 2 * math.pi, n)
+    if feature == "cylinder-8x3":  # the source's sampling: 8 evenly spaced points per ring
+        t = np.repeat(np.linspace(0, 2 * math.pi, 8, endpoint=False), 3)[:n] + 0.3
+    else:
+        t = rng.uniform(0, 2 * math.pi, n)
     pts = FAR + np.outer(rings * 9.0, axis) + 30.0 * (np.outer(np.cos(t), u) + np.outer(np.sin(t), v)) + noise
     return pts, {"point": FAR, "axis": axis, "radius": 30.0}, rings
 
@@ -135,8 +139,8 @@ def source(feature: str, pts: np.ndarray, rings: Any) -> dict[str, Any]:
     return {"point": centres.mean(axis=0), "axis": axis, "radius": float(np.mean(radii))}
 
 
-def errors(feature: str, est: dict[str, Any], truth: dict[str, Any]) -> dict[str, float]:
-    """Errors against the truth: um for lengths, urad for angles."""
+def errors(feature: str, est: dict[str, Any], truth: dict[str, Any], centroid: np.ndarray) -> dict[str, float]:
+    """Errors against the truth: um for lengths, urad for angles (axis position at the data centroid)."""
     if feature == "plane":
         return {
             "normal_urad": angle_urad(est["normal"], truth["normal"]),
@@ -150,9 +154,11 @@ def errors(feature: str, est: dict[str, Any], truth: dict[str, Any]) -> dict[str
         if "normal" in est:
             out["normal_urad"] = angle_urad(est["normal"], truth["normal"])
         return out
+    d = centroid - est["point"]
+    foot = est["point"] + (d @ est["axis"]) * est["axis"]  # the estimated axis at the centroid's height
     return {
         "axis_urad": angle_urad(est["axis"], truth["axis"]),
-        "axis_position_um": line_distance_um(est["point"], truth["point"], truth["axis"]),
+        "axis_position_um": line_distance_um(foot, truth["point"], truth["axis"]),
         "radius_um": 1e3 * abs(est["radius"] - truth["radius"]),
     }
 
@@ -171,32 +177,38 @@ def measure(fn: Callable[[], dict[str, Any]], repeats: int) -> tuple[dict[str, A
     return result, 1e3 * best, peak
 
 
-BASELINES = {"plane": ["skspatial", "source"], "circle": ["source"], "sphere": [], "cylinder": ["skspatial", "source"]}
+BASELINES = {
+    "plane": ["skspatial", "source"],
+    "circle": ["source"],
+    "sphere": [],
+    "cylinder": ["skspatial", "source"],
+    "cylinder-8x3": ["skspatial", "source"],
+}
 METHODS = {"ours": ours, "skspatial": skspatial, "source": source}
 
 
 def run(sizes: list[int], seed: int = 1) -> list[dict[str, Any]]:
     """All measurements as rows."""
     rows = []
-    for feature in ("plane", "circle", "sphere", "cylinder"):
-        for n in sizes:
+    for feature in BASELINES:
+        for n in sizes if feature != "cylinder-8x3" else [24]:
             rng = np.random.default_rng(seed + n)
             pts, truth, rings = make_data(feature, n, rng)
             repeats = 5 if n <= 10_000 else 2
             for name in ["ours", *BASELINES[feature]]:
                 row: dict[str, Any] = {"feature": feature, "n": n, "method": name}
-                if name == "skspatial" and feature == "cylinder" and n > CYLINDER_SKSPATIAL_MAX:
+                if name == "skspatial" and feature.startswith("cylinder") and n > CYLINDER_SKSPATIAL_MAX:
                     row["skipped"] = f"O(n^2) memory and ~2.5 s per 1,000 points; run up to {CYLINDER_SKSPATIAL_MAX}"
                     rows.append(row)
                     continue
-                reps = 1 if name == "skspatial" and feature == "cylinder" else repeats
+                reps = 1 if name == "skspatial" and feature.startswith("cylinder") else repeats
                 try:
                     est, ms, mb = measure(partial(METHODS[name], feature, pts, rings), reps)
                 except (ValueError, np.linalg.LinAlgError) as exc:
                     row["failed"] = str(exc)
                     rows.append(row)
                     continue
-                row.update({"time_ms": ms, "peak_mb": mb, "errors": errors(feature, est, truth)})
+                row.update({"time_ms": ms, "peak_mb": mb, "errors": errors(feature, est, truth, pts.mean(axis=0))})
                 rows.append(row)
     return rows
 
