@@ -10,6 +10,9 @@ from gateway.metrology.errors import DegenerateGeometryError
 Points = NDArray[np.float64]
 Vector = NDArray[np.float64]
 
+#: Floor of radial distances where the fits divide by them (a point on an axis or at a centre), mm.
+TINY = 1e-300
+
 
 def as_points(points: ArrayLike, min_count: int, feature: str) -> Points:
     """Return points as a finite (n, 3) float64 array with at least `min_count` rows, else raise."""

@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gateway.metrology._points import (
+    TINY,
     as_direction,
     as_points,
     covariance_from_jacobian,
@@ -50,9 +51,10 @@ def fit_circle_2d(xy: ArrayLike) -> tuple[Array, float, Array, Array, int]:
         c, r = state
         d = q - c
         rho = np.hypot(d[:, 0], d[:, 1])
+        safe = np.maximum(rho, TINY)  # a point at the centre has no radial direction
         J = np.empty((q.shape[0], 3))
-        J[:, 0] = -d[:, 0] / rho
-        J[:, 1] = -d[:, 1] / rho
+        J[:, 0] = -d[:, 0] / safe
+        J[:, 1] = -d[:, 1] / safe
         J[:, 2] = -1.0
         return rho - r, J
 
@@ -89,7 +91,8 @@ def fit_circle_3d(points: ArrayLike, plane: PlaneLike | None = None, up: ArrayLi
         h = d @ n
         w = d - np.outer(h, n)
         rho = np.linalg.norm(w, axis=1)
-        wu, wv = (w @ u) / rho, (w @ v) / rho
+        safe = np.maximum(rho, TINY)
+        wu, wv = (w @ u) / safe, (w @ v) / safe
         m = q.shape[0]
         J = np.zeros((2 * m, 6))
         # rows 0::2 height h, rows 1::2 radial rho - r; columns: centre along u, v, n; tilts; radius

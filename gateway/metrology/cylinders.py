@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gateway.metrology._points import as_points, covariance_from_jacobian, orient, scatter, tangent_basis
+from gateway.metrology._points import TINY, as_points, covariance_from_jacobian, orient, scatter, tangent_basis
 from gateway.metrology.circles import kasa_circle
 from gateway.metrology.errors import DegenerateGeometryError, FitDidNotConvergeError
 from gateway.metrology.planes import fit_line, fit_plane
@@ -80,7 +80,8 @@ def _refine(q: Array, x0: Array, a: Array, r: float):  # type: ignore[no-untyped
         t = d @ axis
         w = d - np.outer(t, axis)
         rho = np.linalg.norm(w, axis=1)
-        wu, wv = (w @ u) / rho, (w @ v) / rho
+        safe = np.maximum(rho, TINY)  # a point on the axis has no radial direction
+        wu, wv = (w @ u) / safe, (w @ v) / safe
         J = np.empty((q.shape[0], 5))
         J[:, 0] = -wu
         J[:, 1] = -wv

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gateway.metrology._points import as_points, covariance_from_jacobian, scatter
+from gateway.metrology._points import TINY, as_points, covariance_from_jacobian, scatter
 from gateway.metrology.errors import DegenerateGeometryError
 from gateway.metrology.results import SphereFit, stats
 from gateway.metrology.solver import levenberg_marquardt
@@ -46,7 +46,7 @@ def fit_sphere(points: ArrayLike) -> SphereFit:
         d = q - c
         dist = np.linalg.norm(d, axis=1)
         J = np.empty((q.shape[0], 4))
-        J[:, :3] = -d / dist[:, None]
+        J[:, :3] = -d / np.maximum(dist, TINY)[:, None]  # a point at the centre has no direction
         J[:, 3] = -1.0
         return dist - r, J
 
