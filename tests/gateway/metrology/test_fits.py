@@ -137,3 +137,16 @@ def test_memory_grows_linearly(fit) -> None:  # type: ignore[no-untyped-def]
         tracemalloc.stop()
     assert peaks[1] / peaks[0] < 12  # 10x the points, about 10x the memory (an n x n matrix would be 100x)
     assert peaks[1] / 200_000 < 1000  # bytes per point
+
+
+def test_circle_on_a_90_deg_arc_monte_carlo_is_unbiased_and_honest() -> None:
+    """A 90 deg arc (a probe reaching a quarter of a boss): unbiased radius, honest reported std."""
+    rng = np.random.default_rng(9)
+    t = np.linspace(0.0, np.pi / 2, 12)
+    exact = TRUE_CENTER + 25.0 * np.column_stack([np.cos(t), np.sin(t), np.zeros(12)])
+    z = []
+    for _ in range(200):
+        fit = fit_circle_3d(exact + rng.normal(0, 0.01, exact.shape))
+        z.append((fit.radius - 25.0) / fit.std["radius_mm"])
+    assert abs(np.mean(z)) < 0.2
+    assert 0.8 < np.std(z) < 1.25
