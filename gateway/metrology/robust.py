@@ -109,7 +109,7 @@ def ransac(
         return trim_outliers(kind, points, min_threshold_mm=threshold_mm, **fit_kwargs)
     if not threshold_mm > 0.0:
         raise DegenerateGeometryError("RANSAC threshold must be a positive distance in mm")
-    s = MIN_POINTS[kind] if kind != "sphere" else 4
+    s = MIN_POINTS[kind]
     p = as_points(points, s, kind)
     n = p.shape[0]
     rng = np.random.default_rng(seed)

@@ -24,6 +24,8 @@ Retract = Callable[[State, NDArray[np.float64]], State]
 MAX_ITERATIONS = 200
 #: A step whose largest component (mm or rad, scaled by the feature size) is below this ends the loop.
 STEP_TOLERANCE = 1e-11
+#: A last step above this after MAX_ITERATIONS means the fit did not converge, mm.
+NOT_CONVERGED_STEP = 1e-6
 
 
 def levenberg_marquardt(
@@ -41,6 +43,7 @@ def levenberg_marquardt(
     r, J = evaluate(state)
     cost = float(r @ r)
     damping = 0.0
+    step = np.inf
     for iteration in range(1, MAX_ITERATIONS + 1):
         g = J.T @ r
         H = J.T @ J
@@ -69,5 +72,9 @@ def levenberg_marquardt(
         damping = damping / 10.0 if damping > 1e-6 else 0.0
         if step < STEP_TOLERANCE:
             return state, r, J, iteration
-    # Accept a result whose gradient vanishes even though the step test did not trigger.
-    return state, r, J, MAX_ITERATIONS
+    if step > NOT_CONVERGED_STEP:
+        raise FitDidNotConvergeError(
+            f"{feature}: no convergence after {MAX_ITERATIONS} iterations (last step {step:.2g}); "
+            "the points probably do not show this feature"
+        )
+    return state, r, J, MAX_ITERATIONS  # converged to well below any tolerance, just not to 1e-11
