@@ -57,7 +57,7 @@ def cartesian_to_spherical(
     distance = math.sqrt(x * x + y * y + z * z)
     if distance == 0.0:
         return 0.0, 0.0, 0.0
-    polar = math.acos(max(-1.0, min(1.0, z / distance)))
+    polar = math.atan2(math.hypot(x, y), z)  # well conditioned near the poles, unlike acos
     azimuth = math.atan2(y, x) % TWO_PI
     if convention is AngleConvention.ZENITH_CCW:
         return azimuth, polar, distance
