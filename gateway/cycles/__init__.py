@@ -1,0 +1,1 @@
+"""Measurement cycles: inspection plans, path generation, the orchestrator, calibration and inspection."""

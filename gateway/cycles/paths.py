@@ -1,0 +1,84 @@
+"""Path generator: robot targets for every nominal point of a plan (SPEC 6.2 tilt rules).
+
+For each point the robot TCP (the probe-ball centre) is sent to a start pose `standoff_mm`
+before the contact position, along the approach direction, and then probes along the approach
+until the tip touches (HALT falls). The nominal contact position of the ball centre is the
+surface point minus `tip_radius` along the approach.
+
+Tilts (source 5.1.4): the probe is tilted so it does not hit overhangs. Around a feature the
+neighbourhood is split into 8 segments of 45 deg (angle of the point about the feature centre,
+in the part frame): near +x tilt B negative, near -x B positive, near +y C positive, near -y C
+negative, the diagonals combine both; for an inside feature the tilts are negated. Points at
+the feature centre (within 1 mm) are not tilted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gateway.cycles.plan import Feature, InspectionPlan
+from protocol.transforms import apply, rotate
+
+# segment index (0 = +x, counter-clockwise in 45 deg steps) -> (sign of dB, sign of dC)
+_SEGMENT_TILTS = {0: (-1, 0), 1: (-1, 1), 2: (0, 1), 3: (1, 1), 4: (1, 0), 5: (1, -1), 6: (0, -1), 7: (-1, -1)}
+
+
+def tilt_offsets(point_part: NDArray[np.float64], centre_part: NDArray[np.float64] | None, side: str,
+                 tilt_deg: float) -> tuple[float, float]:
+    """(dB, dC) in degrees for a point around a feature centre, by the 8-segment rule."""
+    if centre_part is None:
+        return 0.0, 0.0
+    dx, dy = float(point_part[0] - centre_part[0]), float(point_part[1] - centre_part[1])
+    if math.hypot(dx, dy) < 1.0:
+        return 0.0, 0.0
+    segment = round(math.degrees(math.atan2(dy, dx)) / 45.0) % 8
+    sign_b, sign_c = _SEGMENT_TILTS[segment]
+    flip = -1.0 if side == "inside" else 1.0
+    return flip * sign_b * tilt_deg, flip * sign_c * tilt_deg
+
+
+@dataclass(frozen=True)
+class ProbeTarget:
+    """Where and how to probe one nominal point, in the robot frame (mm, KUKA degrees)."""
+
+    feature: str
+    seq: int
+    ring: int
+    surface_robot: NDArray[np.float64]     # nominal surface point
+    approach_robot: NDArray[np.float64]    # unit direction of the probing motion
+    contact_tip_robot: NDArray[np.float64]  # nominal ball centre at contact
+    start_pose: tuple[float, float, float, float, float, float]  # KUKA X Y Z A B C of the TCP (tip)
+
+    @property
+    def kuka_orientation(self) -> tuple[float, float, float]:
+        """A, B, C of the start pose."""
+        return self.start_pose[3], self.start_pose[4], self.start_pose[5]
+
+
+def feature_targets(plan: InspectionPlan, feature: Feature, T_robot_part: NDArray[np.float64]) -> list[ProbeTarget]:
+    """Probe targets of one feature, in measuring order."""
+    a0, b0, c0 = plan.tool_orientation
+    targets = []
+    for seq, point in enumerate(feature.points):
+        surface = apply(T_robot_part, point.position)
+        approach = rotate(T_robot_part, point.approach)
+        contact = surface - plan.tip_radius_mm * approach
+        start = contact - plan.standoff_mm * approach
+        d_b, d_c = tilt_offsets(point.position, feature.centre, feature.side, plan.tilt_deg)
+        pose = (float(start[0]), float(start[1]), float(start[2]), a0, b0 + d_b, _wrap(c0 + d_c))
+        targets.append(ProbeTarget(feature.name, seq, point.ring, surface, approach, contact, pose))
+    return targets
+
+
+def plan_targets(plan: InspectionPlan, T_robot_part: NDArray[np.float64]) -> list[ProbeTarget]:
+    """Probe targets of the whole plan, feature by feature."""
+    return [t for f in plan.features for t in feature_targets(plan, f, T_robot_part)]
+
+
+def _wrap(angle_deg: float) -> float:
+    wrapped = math.fmod(angle_deg + 180.0, 360.0)
+    return (wrapped + 360.0 if wrapped <= 0 else wrapped) - 180.0
