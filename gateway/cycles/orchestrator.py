@@ -1,0 +1,283 @@
+"""The cycle orchestrator: feature by feature, point by point, with a recorded reason on abort.
+
+For each point: stream the target pose and give confirmed go (the robot port does both), wait
+for the touch (HALT) or position reached, take the tracker measurement (the cyclic sample at
+the touch, or a stationary measurement), record tip centre, T-Mac pose, robot pose and tracker
+status durably, then go on. After the last point of a feature the feature is evaluated. A
+missing touch or a tracker error fails the point; it is retried up to `retries` times, then the
+run aborts. `abort(reason)` (WATCHDOG loss, I/O link loss, an operator) stops at once.
+
+The orchestrator knows the robot and the tracker only through two small ports (`RobotPort`,
+`TrackerPort`), so the same machine runs calibration poses (no probing) and inspection points.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Awaitable, Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+from transitions import Machine
+
+from gateway.clock import Clock
+from gateway.errors import GatewayError
+from gateway.statetable import StateTable, Transition
+from gateway.storage import Store
+
+log = logging.getLogger(__name__)
+
+CYCLE_TABLE = StateTable(
+    name="cycle_orchestrator",
+    title="Measurement cycle orchestrator",
+    description=(
+        "Runs a plan feature by feature and point by point. `abort` is accepted in every working "
+        "state (WATCHDOG loss, I/O link loss, operator); a failed point is retried while retries are left."
+    ),
+    states=["idle", "moving", "probing", "measuring", "recording", "evaluating", "point_failed",
+            "finished", "aborted"],
+    transitions=[
+        Transition("start", "idle", "moving", note="first point of the first feature"),
+        Transition("reached", "moving", "probing", note="start pose reached, probing or settling"),
+        Transition("touched", "probing", "measuring", note="HALT fell / position reached"),
+        Transition("no_touch", "probing", "point_failed", note="4 s probing timeout without contact"),
+        Transition("robot_failed", ["moving", "probing"], "point_failed"),
+        Transition("measured", "measuring", "recording"),
+        Transition("tracker_failed", "measuring", "point_failed"),
+        Transition("next_point", "recording", "moving"),
+        Transition("feature_done", "recording", "evaluating"),
+        Transition("next_feature", "evaluating", "moving"),
+        Transition("plan_done", "evaluating", "finished"),
+        Transition("retry", "point_failed", "moving", conditions="retries_left"),
+        Transition("give_up", "point_failed", "aborted", unless="retries_left"),
+        Transition("abort", ["moving", "probing", "measuring", "recording", "evaluating", "point_failed"],
+                   "aborted"),
+        Transition("reset", ["finished", "aborted"], "idle"),
+    ],
+    initial="idle",
+)
+
+
+class CycleAborted(GatewayError):
+    """A cycle stopped before its end; `reason` says why (it is also stored with the run)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class MoveOutcome:
+    """What the robot reports after a move: touch, reach, and its measured TCP pose."""
+
+    reached: bool
+    touched: bool
+    measured_tcp: tuple[float, float, float, float, float, float] | None
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class TrackerSample:
+    """One tracker measurement for a point."""
+
+    T_tracker_tmac: NDArray[np.float64]
+    status: int
+    valid: bool
+    raw_frame: bytes | None = None
+    cell_time: float | None = None
+
+
+class RobotPort(Protocol):
+    """The robot side of a point: stream, confirmed go, wait for touch / reached."""
+
+    async def move(self, pose: tuple[float, float, float, float, float, float],
+                   approach: NDArray[np.float64] | None, probing: bool) -> MoveOutcome: ...
+
+
+class TrackerPort(Protocol):
+    """The tracker side of a point."""
+
+    async def measure(self, mode: str) -> TrackerSample: ...
+
+
+@dataclass(frozen=True)
+class PointStep:
+    """One point of a cycle."""
+
+    feature: str
+    seq: int
+    pose: tuple[float, float, float, float, float, float]
+    approach: NDArray[np.float64] | None = None
+    probing: bool = True
+    ring: int = 0
+
+
+@dataclass(frozen=True)
+class FeatureSteps:
+    """The points of one feature, in order."""
+
+    name: str
+    type: str
+    steps: Sequence[PointStep]
+
+
+@dataclass
+class PointRecord:
+    """A measured point as recorded."""
+
+    step: PointStep
+    attempt: int
+    sample: TrackerSample
+    move: MoveOutcome
+    tip_tracker: NDArray[np.float64]
+
+
+@dataclass
+class CycleProgress:
+    """Where a running cycle is: point k of n, feature index."""
+
+    point: int = 0
+    points: int = 0
+    feature_index: int = 0
+    feature: str = ""
+    state: str = "idle"
+
+
+Evaluator = Callable[[FeatureSteps, list[PointRecord]], Awaitable[None] | None]
+
+
+@dataclass
+class CycleOrchestrator:
+    """Runs features of point steps against a robot and a tracker, recording every point."""
+
+    robot: RobotPort
+    tracker: TrackerPort
+    store: Store
+    clock: Clock
+    run_id: int
+    #: Probe-ball centre in the T-Mac frame (mm); zero when the T-Mac itself is the target.
+    tip_in_tmac: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    #: How the tracker measures each point: "touch" (cyclic sample) or a stationary mode.
+    measurement: str = "touch"
+    #: Retries of a failed point before the run aborts.
+    retries: int = 1
+    on_progress: Callable[[CycleProgress], None] | None = None
+    progress: CycleProgress = field(default_factory=CycleProgress)
+    records: dict[str, list[PointRecord]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.state = "idle"
+        self.machine = Machine(model=self, auto_transitions=False, after_state_change="_state_changed",
+                               **CYCLE_TABLE.machine_kwargs())
+        self._attempts_left = 0
+        self._abort_reason: str | None = None
+        self._task: asyncio.Task[Any] | None = None
+
+    def retries_left(self) -> bool:
+        """Guard of `retry`: the current point may be tried again."""
+        return self._attempts_left > 0
+
+    def _state_changed(self) -> None:
+        self.progress.state = self.state
+        if self.on_progress:
+            self.on_progress(self.progress)
+
+    def abort(self, reason: str) -> None:
+        """Stop the running cycle at once with a recorded reason (safe from any callback)."""
+        if self._abort_reason is None:
+            self._abort_reason = reason
+            if self._task is not None and not self._task.done():
+                self._task.cancel()
+
+    async def run(self, features: Sequence[FeatureSteps], evaluate: Evaluator) -> dict[str, list[PointRecord]]:
+        """Run every feature; returns the records. Raises CycleAborted with the reason."""
+        self._task = asyncio.current_task()
+        self.progress.points = sum(len(f.steps) for f in features)
+        if self._abort_reason:
+            raise CycleAborted(self._abort_reason)
+        try:
+            self.start()
+            for index, feature in enumerate(features):
+                self.progress.feature_index, self.progress.feature = index, feature.name
+                if index:
+                    self.next_feature()
+                records = self.records.setdefault(feature.name, [])
+                for k, step in enumerate(feature.steps):
+                    if k:
+                        self.next_point()
+                    records.append(await self._point(step))
+                    self.progress.point += 1
+                self.feature_done()
+                outcome = evaluate(feature, records)
+                if asyncio.iscoroutine(outcome):
+                    await outcome
+            self.plan_done()
+            return self.records
+        except asyncio.CancelledError:
+            reason = self._abort_reason or "cycle cancelled"
+            self._enter_aborted(reason)
+            raise CycleAborted(reason) from None
+        except CycleAborted as exc:
+            self._enter_aborted(exc.reason)
+            raise
+
+    def _enter_aborted(self, reason: str) -> None:
+        if self.state not in ("aborted", "finished", "idle"):
+            self.abort_transition()
+        self.store.record_event("cycle", "abort", reason, run_id=self.run_id,
+                                data={"point": self.progress.point, "feature": self.progress.feature})
+
+    def abort_transition(self) -> None:
+        """Fire the table's `abort` trigger (named apart from the public `abort(reason)`)."""
+        self.machine.events["abort"].trigger(self)
+
+    async def _point(self, step: PointStep) -> PointRecord:
+        self._attempts_left = self.retries
+        attempt = 1
+        while True:
+            failure = await self._try_point(step, attempt)
+            if isinstance(failure, PointRecord):
+                return failure
+            self.store.record_event("cycle", "point_failed", f"{step.feature} point {step.seq}: {failure}",
+                                    run_id=self.run_id, data={"attempt": attempt})
+            if self.retry():  # guarded by retries_left
+                self._attempts_left -= 1
+                attempt += 1
+                continue
+            self.give_up()
+            raise CycleAborted(f"{step.feature} point {step.seq} failed after {attempt} attempt(s): {failure}")
+
+    async def _try_point(self, step: PointStep, attempt: int) -> PointRecord | str:
+        try:
+            move = await self.robot.move(step.pose, step.approach, step.probing)
+        except GatewayError as exc:
+            self.robot_failed()
+            return f"robot: {exc}"
+        self.reached()
+        if step.probing and not move.touched:
+            self.no_touch()
+            return f"no touch ({move.detail or 'probing timed out'})"
+        if not move.reached and not move.touched:
+            self.robot_failed()
+            return f"position not reached ({move.detail})"
+        self.touched()
+        try:
+            sample = await self.tracker.measure(self.measurement)
+        except GatewayError as exc:
+            self.tracker_failed()
+            return f"tracker: {exc}"
+        if not sample.valid:
+            self.tracker_failed()
+            return f"tracker measurement invalid (status {sample.status:#x})"
+        self.measured()
+        T = sample.T_tracker_tmac
+        tip = T[:3, :3] @ self.tip_in_tmac + T[:3, 3]
+        self.store.record_point(
+            self.run_id, step.feature, step.seq, tip_tracker=tip, tmac_tracker=T, robot_tcp=move.measured_tcp,
+            robot_target=step.pose, tracker_status=sample.status, touched=move.touched, raw_frame=sample.raw_frame,
+            attempt=attempt, extra={"ring": step.ring, "cell_time": sample.cell_time},
+        )  # committed before the next move
+        return PointRecord(step, attempt, sample, move, tip)
