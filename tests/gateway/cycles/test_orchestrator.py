@@ -131,7 +131,7 @@ async def test_robot_failure_and_reset(store) -> None:
         async def move(self, pose, approach, probing):
             raise GatewayError("robot program not active (DIG IN 1 low)")
 
-    orch, run_id, states = make(store, FailingRobot(), ScriptedTracker(), retries=0)
+    orch, _run_id, states = make(store, FailingRobot(), ScriptedTracker(), retries=0)
     with pytest.raises(CycleAborted, match="robot program not active"):
         await orch.run(features(1, 1), lambda f, r: None)
     assert "point_failed" in states
