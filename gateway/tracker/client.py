@@ -1,0 +1,174 @@
+"""The tracker client: the async API the rest of the gateway uses to drive the laser tracker.
+
+    async with open_tracker_client(config, clock, session) as tracker:
+        await tracker.go_to(hz_rad, v_rad, distance_m, find_target=True)
+        result = await tracker.stationary("precise")      # TimedMeasurement
+        sample = await tracker.next_valid(timeout=0.1)     # the cyclic sample at a touch
+
+Every failure raises TrackerCommandError (reason, decoded tracker error, master state).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+import zenoh
+
+from gateway.clock import Clock
+from gateway.tracker.config import TrackerLinkConfig
+from gateway.tracker.cyclic import CyclicConsumer
+from gateway.tracker.errors import FailureReason, TrackerCommandError
+from gateway.tracker.master import CommandMaster
+from gateway.tracker.measurement import TimedMeasurement
+from gateway.transport.base import FrameTransport
+from gateway.transport.zenoh_link import ZenohFrameTransport
+from protocol.profile import DEFAULT_PROFILE, TrackerProfile, load_profile
+
+#: Stationary-measurement mode names -> Argument1 (source 3.2.2).
+STATIONARY_MODES: dict[str, int] = {"standard": 0, "fast": 1, "precise": 2}
+
+
+def stationary_mode(mode: str | int) -> int:
+    """Argument1 of a stationary measurement from a mode name or number."""
+    if isinstance(mode, str):
+        try:
+            return STATIONARY_MODES[mode.lower()]
+        except KeyError:
+            raise TrackerCommandError("STATIONARY_MEASUREMENT", FailureReason.INVALID_ARGUMENT, "idle",
+                                      detail=f"mode {mode!r}; use {', '.join(STATIONARY_MODES)}") from None
+    if isinstance(mode, bool) or int(mode) not in STATIONARY_MODES.values():
+        raise TrackerCommandError("STATIONARY_MEASUREMENT", FailureReason.INVALID_ARGUMENT, "idle",
+                                  detail=f"mode {mode!r}; use 0 standard, 1 fast, 2 precise")
+    return int(mode)
+
+
+class TrackerClient:
+    """Cyclic consumer + command master on one frame transport."""
+
+    def __init__(self, transport: FrameTransport, clock: Clock, config: TrackerLinkConfig | None = None,
+                 profile: TrackerProfile | None = None) -> None:
+        self.config = config or TrackerLinkConfig()
+        if profile is None:
+            profile = load_profile(self.config.profile_path) if self.config.profile_path else DEFAULT_PROFILE
+        self.profile = profile
+        self.clock = clock
+        self.transport = transport
+        self.consumer = CyclicConsumer(clock, profile, self.config.offline_timeout_s)
+        self.master = CommandMaster(transport, clock, self.config, profile)
+        self.consumer.link_listeners.append(self.master.on_link)
+        self.consumer.frame_listeners.append(self.master.on_frame)
+        self._started = False
+
+    # ---- lifecycle ---------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Open the transport and start the link watchdog (call from a running loop)."""
+        if not self._started:
+            self.transport.open(self.consumer.on_payload)
+            self.consumer.start()
+            self._started = True
+
+    async def stop(self) -> None:
+        """Fail any command in flight, stop the watchdog, close the transport."""
+        if self._started:
+            self.master.stop()
+            await self.consumer.stop()
+            self.transport.close()
+            self._started = False
+
+    async def __aenter__(self) -> TrackerClient:
+        self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
+
+    async def wait_ready(self, timeout: float | None = None) -> None:
+        """Wait until the link is up and the slave initialized (master idle)."""
+        await self.master.wait_idle(self.config.ready_timeout_s if timeout is None else timeout)
+
+    # ---- state -------------------------------------------------------------------------------
+
+    @property
+    def online(self) -> bool:
+        """True while cyclic frames arrive."""
+        return self.consumer.online
+
+    @property
+    def state(self) -> str:
+        """The master machine's state."""
+        return self.master.state
+
+    @property
+    def frames(self) -> int:
+        """Frames received."""
+        return self.consumer.frames
+
+    @property
+    def invalid(self) -> int:
+        """Decoded frames whose measurement is not valid."""
+        return self.consumer.invalid
+
+    @property
+    def malformed(self) -> int:
+        """Payloads that were not a tracker frame (dropped)."""
+        return self.consumer.malformed
+
+    def latest_valid(self) -> TimedMeasurement | None:
+        """The latest valid cyclic sample (not a held stationary result)."""
+        return self.consumer.latest_valid()
+
+    async def next_valid(self, timeout: float) -> TimedMeasurement:
+        """The next valid cyclic sample, e.g. the one at a probe touch."""
+        return await self.consumer.next_valid(timeout)
+
+    # ---- commands ----------------------------------------------------------------------------
+
+    async def go_to(self, hz_rad: float, v_rad: float, distance_m: float, find_target: bool = True) -> None:
+        """Laser go-to position: aim the beam at (Hz, V, distance) and optionally find the target."""
+        for name, value in (("hz_rad", hz_rad), ("v_rad", v_rad), ("distance_m", distance_m)):
+            if not math.isfinite(value):
+                raise TrackerCommandError("GO_TO_POSITION", FailureReason.INVALID_ARGUMENT, self.state,
+                                          detail=f"{name}={value} is not finite")
+        await self.master.execute("GO_TO_POSITION", (hz_rad, v_rad, distance_m, 1 if find_target else 0))
+
+    async def stationary(self, mode: str | int = "standard") -> TimedMeasurement:
+        """Stationary measurement (fast 0.5 s, standard 2 s, precise 5 s); the result the slave holds."""
+        result = await self.master.execute("STATIONARY_MEASUREMENT", (stationary_mode(mode),))
+        assert result is not None
+        return result
+
+    async def set_target(self, target_id: int) -> None:
+        """Preselect a target defined on the tracker."""
+        if isinstance(target_id, bool) or not 0 <= int(target_id) <= 0xFFFFFFFF:
+            raise TrackerCommandError("SET_TARGET", FailureReason.INVALID_ARGUMENT, self.state,
+                                      detail=f"target id {target_id!r} must be an integer 0..4294967295")
+        await self.master.execute("SET_TARGET", (int(target_id),))
+
+    async def shutdown(self) -> None:
+        """Shut the tracker down (it then stops all communication)."""
+        await self.master.execute("SHUTDOWN")
+
+    async def abort(self) -> None:
+        """Abort the running command; no-op when none runs."""
+        await self.master.abort()
+
+
+def master_transport(session: zenoh.Session, config: TrackerLinkConfig) -> ZenohFrameTransport:
+    """The gateway's end of the tracker link on Zenoh (requests with congestion control BLOCK)."""
+    tx, rx = config.keys.master()
+    return ZenohFrameTransport(session, tx, rx, congestion_control=zenoh.CongestionControl.BLOCK)
+
+
+@asynccontextmanager
+async def open_tracker_client(config: TrackerLinkConfig, clock: Clock,
+                              session: zenoh.Session) -> AsyncIterator[TrackerClient]:
+    """A started TrackerClient on a Zenoh session (does not wait for the tracker: see wait_ready)."""
+    client = TrackerClient(master_transport(session, config), clock, config)
+    client.start()
+    try:
+        yield client
+    finally:
+        await client.stop()

@@ -1,0 +1,77 @@
+"""The frame transport interface: send bytes one way, receive bytes the other way."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+
+#: Called on the asyncio loop thread with the raw payload of each received frame.
+FrameReceiver = Callable[[bytes], None]
+
+
+class FrameTransport(ABC):
+    """One end of a process-data link.
+
+    ``open(receiver)`` starts delivery of incoming frames (always on the event loop that was
+    running when ``open`` was called, never on a foreign thread); ``send`` publishes one frame;
+    ``close`` stops both. Subclasses fill in ``_open``, ``_send`` and ``_close``.
+    """
+
+    def __init__(self, tx_key: str, rx_key: str) -> None:
+        self.tx_key = tx_key
+        self.rx_key = rx_key
+        #: Frames handed to the wire / frames delivered to the receiver.
+        self.sent = 0
+        self.received = 0
+        self._receiver: FrameReceiver | None = None
+        self._open_flag = False
+
+    @property
+    def is_open(self) -> bool:
+        """True between `open` and `close`."""
+        return self._open_flag
+
+    def open(self, receiver: FrameReceiver) -> None:
+        """Start receiving; `receiver` is called on the running event loop for each frame."""
+        if self._open_flag:
+            raise RuntimeError(f"transport {self.tx_key} -> / <- {self.rx_key} is already open")
+        self._receiver = receiver
+        self._open()
+        self._open_flag = True
+
+    def send(self, payload: bytes) -> None:
+        """Publish one frame (silently ignored when the transport is closed)."""
+        if not self._open_flag:
+            return
+        self._send(payload)
+        self.sent += 1
+
+    def close(self) -> None:
+        """Stop sending and receiving; idempotent."""
+        if self._open_flag:
+            self._open_flag = False
+            self._close()
+
+    def _deliver(self, payload: bytes) -> None:
+        """Hand one payload to the receiver (runs on the event loop)."""
+        if self._open_flag and self._receiver is not None:
+            self.received += 1
+            self._receiver(payload)
+
+    @abstractmethod
+    def _open(self) -> None: ...
+
+    @abstractmethod
+    def _send(self, payload: bytes) -> None: ...
+
+    @abstractmethod
+    def _close(self) -> None: ...
+
+    def __enter__(self) -> FrameTransport:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(tx={self.tx_key!r}, rx={self.rx_key!r})"
