@@ -62,6 +62,8 @@ class TrackerCommandError(GatewayError):
         what = f"tracker command {command} failed: {self.reason.value}"
         if tracker_error is not None:
             what += f" {tracker_error.name} (code {int(tracker_error)})"
+            if not tracker_error.known:
+                what += ", not defined by the tracker profile"
         if detail:
             what += f" ({detail})"
         super().__init__(f"{what} in state {state}; {_ADVICE[self.reason]}")

@@ -113,8 +113,9 @@ class CommandMaster:
         self._timer: asyncio.Task[None] | None = None
         self._state_changed = asyncio.Event()
         self.state: str
-        self.machine = Machine(model=self, auto_transitions=False, after_state_change="_entered",
-                               **TRACKER_MASTER_TABLE.machine_kwargs())
+        # The table's timeouts are documentation for the diagram; the clock-based timers below run them.
+        kwargs = {**TRACKER_MASTER_TABLE.machine_kwargs(), "states": TRACKER_MASTER_TABLE.state_names}
+        self.machine = Machine(model=self, auto_transitions=False, after_state_change="_entered", **kwargs)
 
     # ---- API used by the client --------------------------------------------------------------
 
@@ -280,7 +281,7 @@ class CommandMaster:
             err = self.profile.TrackerError(r.arguments[0])
             self.last_tracker_error = err
             self._fail(FailureReason.TRACKER_ERROR, tracker_error=err,
-                       detail=self.profile.error_description(r.arguments[0]))
+                       detail=self.profile.descriptions.get(f"errors.{err.name}", ""))
             self.trigger("release")
         elif r.status == s["INITIALIZED"]:
             self._mismatch("slave returned to Status 0x01 before the master released the job")

@@ -291,6 +291,11 @@ class SimTracker:
         req, state = self._request, self.state
         start_code = int(self.profile.CommandControl["START"])
         go = req.control == start_code
+        if state == "off":
+            return
+        if self._off_at is not None and now >= self._off_at:  # a completed shutdown takes effect
+            self.trigger("switch_off")
+            return
         if state == "entry":
             if now >= self._boot_at:
                 self._job_id = self.initial_job_id
@@ -309,9 +314,7 @@ class SimTracker:
             else:
                 self._progress(now)
         elif state in ("completed", "error"):
-            if self._off_at is not None and now >= self._off_at:
-                self.trigger("switch_off")
-            elif not go and self._published_in_state:
+            if not go and self._published_in_state:
                 self._job = self._held = None
                 self._error = 0
                 self._command_id = req.command_id
