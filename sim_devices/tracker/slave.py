@@ -178,12 +178,22 @@ class SimTracker:
         """The slave's current JobID."""
         return self._job_id
 
+    @property
+    def shut_down(self) -> bool:
+        """True once the tracker is off (after a Shutdown command or `power_off`)."""
+        return self.state == "off"
+
+    def attach(self) -> None:
+        """Open the transport and reset the boot timer, without the cycle task (tests call `step`)."""
+        if not self.transport.is_open:
+            self.transport.open(self._on_request)
+        self._boot_at = self.clock.now() + self.timing.boot_s
+
     def start(self) -> None:
         """Open the transport and start the bus cycle (call from a running event loop)."""
         if self._task is not None:
             return
-        self.transport.open(self._on_request)
-        self._boot_at = self.clock.now() + self.timing.boot_s
+        self.attach()
         self._task = asyncio.get_running_loop().create_task(self._run(), name="sim-tracker-cycle")
 
     async def stop(self) -> None:
@@ -263,13 +273,14 @@ class SimTracker:
         next_tick = self.clock.now()
         while True:
             now = self.clock.now()
-            self._tick(now)
+            self.step(now)
             next_tick += self.period_s
             if next_tick < now - self.period_s:  # fell behind (loaded machine): skip, do not burst
                 next_tick = now
             await self.clock.sleep_until(next_tick)
 
-    def _tick(self, now: float) -> None:
+    def step(self, now: float) -> None:
+        """One bus cycle at cell time `now`: at most one transition, then one published frame."""
         self._step(now)
         if self.state == "off" or self.faults.silent(now):
             return
