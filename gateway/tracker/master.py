@@ -65,7 +65,7 @@ TRACKER_MASTER_TABLE = StateTable(
         Transition("slave_error", _ACTIVE, "error"),
         Transition("echo_mismatch", _ACTIVE, "releasing"),
         Transition("timeout", _ACTIVE, "releasing"),
-        Transition("abort", _ACTIVE, "aborting", note="CommandControl 0x00 while the job runs"),
+        Transition("abort_requested", _ACTIVE, "aborting", note="CommandControl 0x00 while the job runs"),
         Transition("release", ["completed", "error"], "releasing", note="CommandControl 0x00, CommandID NONE"),
         Transition("slave_initialized", ["releasing", "aborting"], "idle"),
         Transition("timeout", ["releasing", "aborting"], "waiting_init"),
@@ -171,7 +171,7 @@ class CommandMaster:
         if self.state not in _ACTIVE:
             return
         self._fail(FailureReason.ABORTED, detail="abort requested")
-        self.trigger("abort")
+        self.trigger("abort_requested")
         limit = self.config.state_timeout("aborting") or DEFAULT_STATE_TIMEOUTS["aborting"]
         try:
             await self.wait_idle(2 * limit)
