@@ -1,0 +1,105 @@
+"""The Zenoh frame transport over two real sessions on loopback."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+
+import zenoh
+
+from gateway.clock import ScaledClock
+from gateway.tracker import TrackerLinkConfig, master_transport
+from gateway.transport.zenoh_link import ZenohFrameTransport
+from sim_devices.tracker.zenoh_link import sim_tracker_transport
+
+
+async def wait_for(predicate, clock, limit_s=5.0):
+    end = clock.now() + limit_s
+    while not predicate():
+        if clock.now() > end:
+            raise AssertionError("condition not reached")
+        await clock.sleep(0.005)
+
+
+async def test_frames_arrive_byte_exact_in_order_on_the_loop_thread(zenoh_pair):
+    a, b = zenoh_pair
+    clock = ScaledClock(1.0)
+    got: list[tuple[bytes, int]] = []
+    left = ZenohFrameTransport(a, "t/zl/ab", "t/zl/ba")
+    right = ZenohFrameTransport(b, "t/zl/ba", "t/zl/ab")
+    left.open(lambda p: None)
+    right.open(lambda p: got.append((p, threading.get_ident())))
+    try:
+        await wait_for(left.matching, clock)
+        payloads = [bytes([i]) * 88 for i in range(200)]
+        for p in payloads:
+            left.send(p)
+        await wait_for(lambda: len(got) == 200, clock)
+        assert [p for p, _ in got] == payloads
+        assert {tid for _, tid in got} == {threading.get_ident()}
+        assert (left.sent, right.received) == (200, 200)
+    finally:
+        left.close()
+        right.close()
+
+
+async def test_both_directions_and_close(zenoh_pair):
+    a, b = zenoh_pair
+    clock = ScaledClock(1.0)
+    up: list[bytes] = []
+    down: list[bytes] = []
+    left = ZenohFrameTransport(a, "t/zl2/ab", "t/zl2/ba")
+    right = ZenohFrameTransport(b, "t/zl2/ba", "t/zl2/ab")
+    left.open(down.append)
+    right.open(up.append)
+    await wait_for(lambda: left.matching() and right.matching(), clock)
+    left.send(b"\x01" * 28)
+    right.send(b"\x02" * 88)
+    await wait_for(lambda: up and down, clock)
+    assert (up, down) == ([b"\x01" * 28], [b"\x02" * 88])
+    right.close()
+    assert not right.is_open
+    left.send(b"\x03")
+    await clock.sleep(0.05)
+    assert up == [b"\x01" * 28]
+    left.close()
+
+
+async def test_master_requests_block_and_sim_stream_drops(zenoh_pair):
+    """Requests are never dropped (BLOCK); the cyclic stream may drop a late frame (DROP)."""
+    a, b = zenoh_pair
+    clock = ScaledClock(1.0)
+    config = TrackerLinkConfig(key_prefix="t/cc")
+    seen: dict[str, zenoh.CongestionControl] = {}
+    subs = [b.declare_subscriber(k, lambda s: seen.__setitem__(str(s.key_expr), s.congestion_control))
+            for k in (config.keys.pdo_in, config.keys.pdo_out)]
+    master = master_transport(a, config)
+    sim = sim_tracker_transport(a, "t/cc", "1")
+    master.open(lambda p: None)
+    sim.open(lambda p: None)
+    try:
+        await wait_for(lambda: master.matching() and sim.matching(), clock)
+        master.send(b"\x00" * 28)
+        sim.send(b"\x00" * 88)
+        await wait_for(lambda: len(seen) == 2, clock)
+        assert seen[config.keys.pdo_out] == zenoh.CongestionControl.BLOCK
+        assert seen[config.keys.pdo_in] == zenoh.CongestionControl.DROP
+    finally:
+        master.close()
+        sim.close()
+        for s in subs:
+            s.undeclare()
+
+
+async def test_callback_after_loop_closed_is_ignored(zenoh_pair):
+    a, _ = zenoh_pair
+    t = ZenohFrameTransport(a, "t/zl3/x", "t/zl3/y")
+    t.open(lambda p: None)
+    t._loop = asyncio.new_event_loop()
+    t._loop.close()
+
+    class FakeSample:  # only the attribute the callback reads
+        payload = zenoh.ZBytes(b"\x00")
+
+    t._on_sample(FakeSample())  # must not raise on a closed loop
+    t.close()
