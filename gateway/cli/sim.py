@@ -1,0 +1,103 @@
+"""`gateway sim DEVICE`: run a simulated device alone until interrupted.
+
+    gateway sim tracker [--config FILE] [--time-scale K] [--endpoint E]
+
+The simulated tracker listens on the endpoint (default tcp/127.0.0.1:7447), prints one JSON
+line with its keys when it is up, and runs until SIGINT/SIGTERM, or until it is shut down by a
+Shutdown command (then it exits 0, as the device ends all communication).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import signal
+import sys
+from typing import Any
+
+from gateway.cli.tracker import add_link_options, read_link_file
+from gateway.errors import ConfigError
+
+#: [sim.tracker] settings and their defaults.
+SIM_TRACKER_DEFAULTS: dict[str, Any] = {
+    "rate_hz": 250.0,
+    "max_wall_rate_hz": 1000.0,
+    "seed": None,
+    "noise": True,
+    "target_position_mm": [1500.0, 1800.0, 700.0],
+    "target_abc_deg": [30.0, -10.0, 170.0],
+    "initial_job_id": 1,
+}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `sim` subcommand group."""
+    sim = subparsers.add_parser("sim", help="run a simulated device alone until interrupted")
+    sub = sim.add_subparsers(dest="sim_device", required=True, metavar="DEVICE")
+    tracker = sub.add_parser("tracker", help="simulated Leica AT960 on Zenoh (RTFP-EC frames)")
+    add_link_options(tracker)
+    tracker.add_argument("--seed", type=int, help="noise seed (overrides [sim.tracker] seed)")
+    tracker.set_defaults(func=_run_tracker)
+
+
+def sim_tracker_settings(values: dict[str, Any]) -> dict[str, Any]:
+    """[sim.tracker] merged over the defaults; unknown keys raise ConfigError."""
+    unknown = set(values) - set(SIM_TRACKER_DEFAULTS)
+    if unknown:
+        raise ConfigError(f"unknown [sim.tracker] setting(s) {sorted(unknown)}; known: {sorted(SIM_TRACKER_DEFAULTS)}")
+    return {**SIM_TRACKER_DEFAULTS, **values}
+
+
+def _run_tracker(args: argparse.Namespace) -> int:
+    return asyncio.run(_serve_tracker(args))
+
+
+async def _serve_tracker(args: argparse.Namespace) -> int:
+    from gateway.clock import make_clock
+    from gateway.tracker.config import TrackerLinkConfig
+    from gateway.zenoh_session import ZenohEndpoints, open_session
+    from protocol.profile import DEFAULT_PROFILE, load_profile
+    from protocol.transforms import from_kuka
+    from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
+    from sim_devices.tracker.zenoh_link import sim_tracker_transport
+
+    link = read_link_file(args.config)
+    keys_config = TrackerLinkConfig.from_mapping(link.tracker)  # validates prefix / id / profile path
+    settings = sim_tracker_settings(link.sim)
+    seed = args.seed if args.seed is not None else settings["seed"]
+    endpoint = args.endpoint or link.endpoint
+    try:
+        T = from_kuka(*settings["target_position_mm"], *settings["target_abc_deg"])
+        noise = NoiseModel(seed=seed) if settings["noise"] else NoiseModel.off()
+        profile = load_profile(keys_config.profile_path) if keys_config.profile_path else DEFAULT_PROFILE
+        clock = make_clock(args.time_scale)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"bad [sim.tracker] setting: {exc}") from None
+    session = open_session(ZenohEndpoints(listen=(endpoint,)))
+    try:
+        sim = SimTracker(sim_tracker_transport(session, keys_config.key_prefix, keys_config.tracker_id), clock,
+                         FixedTarget(T), profile=profile, rate_hz=float(settings["rate_hz"]), noise=noise,
+                         max_wall_rate_hz=settings["max_wall_rate_hz"],
+                         initial_job_id=int(settings["initial_job_id"]))
+    except ValueError as exc:
+        session.close()
+        raise ConfigError(f"bad [sim.tracker] setting: {exc}") from None
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        async with sim:
+            keys = keys_config.keys
+            print(json.dumps({"sim": "tracker", "endpoint": endpoint, "pdo_in": keys.pdo_in, "pdo_out": keys.pdo_out,
+                              "rate_hz": sim.rate_hz, "cycle_s": sim.period_s, "time_scale": clock.factor}),
+                  flush=True)
+            while not stop.is_set() and not sim.shut_down:
+                with contextlib.suppress(TimeoutError):
+                    await clock.wait_for(stop.wait(), 0.1)
+    finally:
+        session.close()
+    print("simulated tracker shut down" if sim.shut_down else "simulated tracker stopped", file=sys.stderr)
+    return 0
