@@ -20,6 +20,8 @@ endpoint = "tcp/127.0.0.1:{port}"
 [tracker]
 key_prefix = "clitest"
 tracker_id = "t7"
+offline_timeout_s = 5.0
+state_timeouts = {{ requested = 5.0, started = 5.0, releasing = 5.0 }}
 
 [sim.tracker]
 noise = false

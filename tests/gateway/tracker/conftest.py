@@ -56,6 +56,16 @@ def quick_config(**overrides) -> TrackerLinkConfig:
     return TrackerLinkConfig(**base)
 
 
+def robust_config(**overrides) -> TrackerLinkConfig:
+    """Cell timeouts generous enough that wall-clock jitter of a loaded 2-core machine (tens of
+    ms) never looks like a dead tracker at 20x; the logic under test is the same."""
+    base = {"offline_timeout_s": 5.0, "ready_timeout_s": 10.0,
+            "state_timeouts": {"waiting_init": 10.0, "requested": 5.0, "started": 5.0, "processing": 30.0,
+                               "releasing": 5.0, "aborting": 5.0}}
+    base.update(overrides)
+    return TrackerLinkConfig(**base)
+
+
 @pytest.fixture
 def clock() -> ScaledClock:
     return ScaledClock(100.0)

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 from gateway.clock import ScaledClock
-from gateway.tracker import FailureReason, TrackerClient, TrackerCommandError, TrackerLinkConfig
+from gateway.tracker import FailureReason, TrackerClient, TrackerCommandError
 from gateway.transport import VirtualBus, tracker_pdo_keys
 from protocol.rotation import kuka_abc_to_matrix
 from protocol.spherical import cartesian_to_spherical
 from protocol.transforms import make_transform
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
+from tests.gateway.tracker.conftest import robust_config
 
 T_TRACKER_TMAC = make_transform(kuka_abc_to_matrix(-20.0, 15.0, 175.0), [2100.0, -900.0, 400.0])
 SCALE = 20.0
@@ -28,7 +29,7 @@ async def cell():
     keys = tracker_pdo_keys("cell", "1")
     sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off(),
                      max_wall_rate_hz=500)
-    client = TrackerClient(bus.transport(*keys.master()), clock, TrackerLinkConfig())
+    client = TrackerClient(bus.transport(*keys.master()), clock, robust_config())
     async with sim, client:
         await client.wait_ready()
         yield client, sim, bus, keys
@@ -54,7 +55,7 @@ async def test_go_to_set_target_and_cyclic_samples(cell):
     client, sim, _, _ = cell
     hz, v, d = cartesian_to_spherical(*T_TRACKER_TMAC[:3, 3])
     await client.go_to(hz - 0.03, v + 0.02, d / 1000.0, find_target=True)
-    sample = await client.next_valid(1.0)
+    sample = await client.next_valid(5.0)
     assert_pose(sample, T_TRACKER_TMAC)
     assert sample.source == "cyclic"
     await client.set_target(2)
@@ -110,7 +111,7 @@ async def test_job_ids_follow_the_slave_across_the_wrap():
     keys = tracker_pdo_keys("cell", "wrap")
     sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off(),
                      max_wall_rate_hz=500, initial_job_id=254)
-    client = TrackerClient(bus.transport(*keys.master()), clock, TrackerLinkConfig())
+    client = TrackerClient(bus.transport(*keys.master()), clock, robust_config())
     async with sim, client:
         await client.wait_ready()
         for _ in range(3):
@@ -149,7 +150,7 @@ async def test_beam_lost_counts_invalid_frames(cell):
         await client.next_valid(0.3)
     assert info.value.reason is FailureReason.TIMEOUT
     sim.restore_beam()
-    assert (await client.next_valid(1.0)).valid
+    assert (await client.next_valid(5.0)).valid
 
 
 async def test_malformed_frames_are_counted_and_dropped(cell):
@@ -192,10 +193,10 @@ async def test_noisy_cyclic_samples_scatter_as_modelled():
     noise = NoiseModel(seed=11)
     sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=noise,
                      max_wall_rate_hz=1000)
-    client = TrackerClient(bus.transport(*keys.master()), clock, TrackerLinkConfig())
+    client = TrackerClient(bus.transport(*keys.master()), clock, robust_config())
     async with sim, client:
         await client.wait_ready()
-        samples = [await client.next_valid(1.0) for _ in range(300)]
+        samples = [await client.next_valid(5.0) for _ in range(300)]
         m = await client.stationary("standard")
     p = np.array([s.position_mm for s in samples])
     sigma = noise.sigma_mm(float(np.linalg.norm(T_TRACKER_TMAC[:3, 3])))

@@ -349,3 +349,54 @@ def test_every_table_transition_is_covered_by_a_test_name():
         "slave_completed", "slave_error", "echo_mismatch", "abort_requested", "release", "slave_reset", "link_down",
     }
     assert STATUS["COMPLETED"] == 0x0F
+
+
+@pytest.mark.parametrize("state", ["waiting_init", "idle", "requested", "started", "processing", "releasing",
+                                   "aborting"])
+async def test_link_down_from_every_waiting_state(clock, state):
+    from gateway.tracker import TrackerClient
+    from gateway.transport import VirtualBus, tracker_pdo_keys
+    from tests.gateway.tracker.conftest import CraftedSlave, quick_config
+
+    bus = VirtualBus()
+    keys = tracker_pdo_keys("test", "down")
+    slave = CraftedSlave(bus, keys)
+    timeouts = {"waiting_init": 50.0, "requested": 50.0, "started": 50.0, "processing": 50.0,
+                "releasing": 50.0, "aborting": 50.0}
+    client = TrackerClient(bus.transport(*keys.master()), clock,
+                           quick_config(offline_timeout_s=0.5, state_timeouts=timeouts))
+    client.start()
+    try:
+        await slave.send("ENTRY", 0, version=0)
+        task = abort = None
+        if state != "waiting_init":
+            await slave.send("INITIALIZED", 1, version=0)
+        if state in ("requested", "started", "processing", "releasing", "aborting"):
+            task = asyncio.create_task(client.set_target(1))
+            await settle()
+        if state in ("started", "processing", "aborting"):
+            await slave.send("START", 2, command="SET_TARGET")
+        if state == "processing":
+            await slave.send("PROCESSING", 2, command="SET_TARGET")
+        if state == "releasing":
+            await slave.send("COMPLETED", 2, command="SET_TARGET")
+            await task
+            task = None
+        if state == "aborting":
+            abort = asyncio.create_task(client.abort())
+            await settle()
+        assert client.state == state
+        while client.online:
+            await clock.sleep(0.1)
+        assert client.state == "offline"
+        if task is not None:
+            with pytest.raises(TrackerCommandError) as info:
+                await task
+            assert info.value.reason in (FailureReason.LINK_OFFLINE, FailureReason.ABORTED)
+        if abort is not None:
+            with pytest.raises(TrackerCommandError):
+                await abort
+        out = await slave.send("INITIALIZED", 2)  # link back: master starts over from all-zero requests
+        assert client.state == "idle" and out.encode() == bytes(28)
+    finally:
+        await client.stop()

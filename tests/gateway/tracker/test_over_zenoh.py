@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 
 from gateway.clock import ScaledClock
-from gateway.tracker import FailureReason, TrackerCommandError, TrackerLinkConfig, open_tracker_client
+from gateway.tracker import FailureReason, TrackerCommandError, open_tracker_client
 from protocol.rotation import kuka_abc_to_matrix
 from protocol.spherical import cartesian_to_spherical
 from protocol.transforms import make_transform
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
+from tests.gateway.tracker.conftest import robust_config
 from tests.gateway.transport.zenoh_helpers import session_pair
 
 T_TRACKER_TMAC = make_transform(kuka_abc_to_matrix(45.0, 5.0, -170.0), [1200.0, 2500.0, -300.0])
@@ -34,7 +35,7 @@ async def zcell(sessions, request):
     clock = ScaledClock(20.0)
     sim = SimTracker(sim_tracker_transport(sim_session, prefix, "1"), clock, FixedTarget(T_TRACKER_TMAC),
                      noise=NoiseModel.off(), max_wall_rate_hz=500)
-    config = TrackerLinkConfig(key_prefix=prefix)
+    config = robust_config(key_prefix=prefix)
     async with sim, open_tracker_client(config, clock, gateway_session) as client:
         await client.wait_ready()
         yield client, sim, sim_session, config
@@ -47,7 +48,7 @@ async def test_every_command_over_zenoh(zcell):
     np.testing.assert_allclose(np.array(m.rotation), T_TRACKER_TMAC[:3, :3], atol=1e-12)
     hz, v, d = cartesian_to_spherical(*T_TRACKER_TMAC[:3, 3])
     await client.go_to(hz + 0.02, v, d / 1000.0, find_target=True)
-    s = await client.next_valid(1.0)
+    s = await client.next_valid(5.0)
     np.testing.assert_allclose(s.position_mm, T_TRACKER_TMAC[:3, 3], atol=1e-9)
     await client.set_target(1)
     await client.shutdown()
@@ -79,10 +80,10 @@ async def test_malformed_frames_and_link_recovery_over_zenoh(zcell):
     client, sim, sim_session, config = zcell
     for junk in (b"\x01", b"\x00" * 100):
         sim_session.put(config.keys.pdo_in, junk)
-    sim.silence(3.0)
+    sim.silence(8.0)
     while client.online:
         await client.clock.sleep(0.05)
     assert client.state == "offline"
-    await client.wait_ready(10.0)
+    await client.wait_ready(20.0)
     assert client.malformed == 2
     assert (await client.stationary("fast")).valid

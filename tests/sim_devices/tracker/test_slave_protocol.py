@@ -285,3 +285,31 @@ def test_rate_limits():
     assert sim.period_s == pytest.approx(0.05)  # 1 ms wall at 50x
     sim = SimTracker(bus.transport("a", "b"), ScaledClock(1.0), FixedTarget(None), rate_hz=250)
     assert sim.period_s == pytest.approx(0.004)
+
+
+async def test_new_job_during_start_is_previous_command_pending(bench):
+    await bench.booted()
+    await bench.write("SET_TARGET", START, 2, (1,))
+    f = await bench.cycle()
+    assert f.response.status == STATUS["START"]
+    await bench.write("SET_TARGET", START, 3, (1,))
+    f = await bench.cycle()
+    assert (f.response.status, f.response.arguments[0], f.response.job_id) == (
+        STATUS["ERROR"], ERR["PREVIOUS_COMMAND_PENDING"], 3)
+
+
+@pytest.mark.parametrize("state", ["entry", "initialized", "start", "processing", "completed", "error"])
+async def test_power_off_from_every_state(bench, state):
+    await bench.cycle(0.0)
+    if state != "entry":
+        await bench.booted()
+    if state in ("start", "processing", "completed"):
+        await bench.write("STATIONARY_MEASUREMENT", START, 2, (1,))
+        await bench.until(state.upper(), 2.0)
+    if state == "error":
+        await bench.write("SET_TARGET", START, 9, (1,))
+        await bench.until("ERROR", 1.0)
+    assert bench.sim.state == state
+    bench.sim.power_off()
+    assert bench.sim.state == "off"
+    assert await bench.cycle() is None
