@@ -103,6 +103,9 @@ class SimTracker:
 
     #: Highest cyclic rate of the device (Hz, cell time).
     MAX_RATE_HZ = 1000.0
+    #: A cycle later than this many periods is dropped (the cycle resynchronises); smaller lags
+    #: (the event loop wakes with ~1 ms granularity) are caught up so the average rate holds.
+    MAX_LAG_CYCLES = 20
 
     def __init__(
         self,
@@ -274,8 +277,9 @@ class SimTracker:
         while True:
             now = self.clock.now()
             self.step(now)
-            next_tick += self.period_s
-            if next_tick < now - self.period_s:  # fell behind (loaded machine): skip, do not burst
+            period = self.period_s
+            next_tick += period
+            if next_tick < now - self.MAX_LAG_CYCLES * period:  # far behind (loaded machine): resync
                 next_tick = now
             await self.clock.sleep_until(next_tick)
 

@@ -13,13 +13,15 @@ def sim_tracker_transport(
     key_prefix: str = "cell",
     tracker_id: str | int = "1",
     *,
-    congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.DROP,
+    congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
 ) -> ZenohFrameTransport:
     """Slave end: publishes 88-byte frames on ``.../pdo/in``, receives requests on ``.../pdo/out``.
 
-    The cyclic stream uses DROP by default: a frame that is late is worth nothing (the next
-    cycle carries the current state), and a slow consumer must not stall the bus cycle. The
-    master's requests use BLOCK (see gateway.tracker).
+    The cyclic stream uses BLOCK by default, like the master's requests: with DROP, Zenoh drops
+    samples in bursts (tens of consecutive frames) whenever its transmit thread is descheduled for
+    longer than its wait-before-drop (1 ms) on a loaded machine, and a lost burst can hide a
+    short-lived command status; BLOCK costs nothing measurable in latency on loopback (see
+    benchmarks/tracker_stream.py). Pass DROP to model a bus where a late frame is simply lost.
     """
     tx, rx = tracker_pdo_keys(key_prefix, tracker_id).slave()
     return ZenohFrameTransport(session, tx, rx, congestion_control=congestion_control)

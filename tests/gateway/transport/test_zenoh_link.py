@@ -65,8 +65,8 @@ async def test_both_directions_and_close(zenoh_pair):
     left.close()
 
 
-async def test_master_requests_block_and_sim_stream_drops(zenoh_pair):
-    """Requests are never dropped (BLOCK); the cyclic stream may drop a late frame (DROP)."""
+async def test_requests_and_cyclic_stream_use_block_unless_told(zenoh_pair):
+    """Requests are never dropped (BLOCK); the cyclic stream is BLOCK by default, DROP on request."""
     a, b = zenoh_pair
     clock = ScaledClock(1.0)
     config = TrackerLinkConfig(key_prefix="t/cc")
@@ -75,18 +75,25 @@ async def test_master_requests_block_and_sim_stream_drops(zenoh_pair):
             for k in (config.keys.pdo_in, config.keys.pdo_out)]
     master = master_transport(a, config)
     sim = sim_tracker_transport(a, "t/cc", "1")
+    dropping = sim_tracker_transport(a, "t/cc", "2", congestion_control=zenoh.CongestionControl.DROP)
+    subs.append(b.declare_subscriber("t/cc/tracker/2/pdo/in",
+                                     lambda s: seen.__setitem__(str(s.key_expr), s.congestion_control)))
     master.open(lambda p: None)
     sim.open(lambda p: None)
+    dropping.open(lambda p: None)
     try:
-        await wait_for(lambda: master.matching() and sim.matching(), clock)
+        await wait_for(lambda: master.matching() and sim.matching() and dropping.matching(), clock)
         master.send(b"\x00" * 28)
         sim.send(b"\x00" * 88)
-        await wait_for(lambda: len(seen) == 2, clock)
+        dropping.send(b"\x00" * 88)
+        await wait_for(lambda: len(seen) == 3, clock)
         assert seen[config.keys.pdo_out] == zenoh.CongestionControl.BLOCK
-        assert seen[config.keys.pdo_in] == zenoh.CongestionControl.DROP
+        assert seen[config.keys.pdo_in] == zenoh.CongestionControl.BLOCK
+        assert seen["t/cc/tracker/2/pdo/in"] == zenoh.CongestionControl.DROP
     finally:
         master.close()
         sim.close()
+        dropping.close()
         for s in subs:
             s.undeclare()
 
