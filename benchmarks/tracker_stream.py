@@ -9,7 +9,9 @@ origin, so each frame's TimeStamp (cell ns at publish) gives the publish-to-deco
 Rates above the device's 1 kHz are reached as the product allows: cell time scaled by
 K = rate / 1000 with the wall cap off, so the simulator still runs its 1 kHz cell-time cycle.
 
-Prints one JSON document, then one human-readable line per mode.
+"Highest rate sustained without loss" is the highest publish rate actually achieved (wall
+frames per second) by a run of the sweep that lost no frame. Prints one JSON document, then one
+human-readable line per mode.
 
     python benchmarks/tracker_stream.py [--frames 5000] [--rates 1000,2000,4000,8000,16000]
 """
@@ -202,9 +204,10 @@ async def run_one(session: zenoh.Session, port: int, mode: str, rate: float, fra
     return result
 
 
-def sustained(r: dict[str, Any]) -> bool:
-    """No frame lost and the publisher kept at least 95 % of the requested rate."""
-    return r["lost"] == 0 and r["achieved_hz"] is not None and r["achieved_hz"] >= 0.95 * r["rate_hz"]
+def sustained_without_loss(runs: list[dict[str, Any]]) -> float | None:
+    """The highest rate actually achieved (wall frames/s) by a run that lost no frame."""
+    rates = [r["achieved_hz"] for r in runs if r["lost"] == 0 and r["achieved_hz"] is not None]
+    return max(rates) if rates else None
 
 
 def free_tcp_port() -> int:
@@ -234,8 +237,8 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
                            "congestion_control": args.congestion}
     for mode in ("tracker", "baseline"):
         at_main = next(r for r in results[mode] if r["rate_hz"] == main_rate)
-        ok = [r["rate_hz"] for r in results[mode] if sustained(r)]
-        doc[mode] = {**at_main, "max_rate_without_loss_hz": max(ok) if ok else None, "sweep": results[mode]}
+        doc[mode] = {**at_main, "max_rate_without_loss_hz": sustained_without_loss(results[mode]),
+                     "sweep": results[mode]}
     return doc
 
 
@@ -244,9 +247,10 @@ def _human(doc: dict[str, Any]) -> str:
     for mode, label in (("tracker", "sim tracker -> gateway consumer"), ("baseline", "bare Zenoh 88-byte pub/sub")):
         r = doc[mode]
         lines.append(
-            f"{label}: {r['published']} frames at {r['rate_hz']:g} Hz, lost {r['lost']}, latency median "
-            f"{r['latency']['median_us']} us, p99 {r['latency']['p99_us']} us; highest rate without loss "
-            f"{r['max_rate_without_loss_hz']} Hz")
+            f"{label}: {r['published']} frames at {r['rate_hz']:g} Hz (achieved {r['achieved_hz']} Hz), "
+            f"lost {r['lost']}, latency median "
+            f"{r['latency']['median_us']} us, p99 {r['latency']['p99_us']} us; highest rate sustained without "
+            f"loss {r['max_rate_without_loss_hz']} Hz")
     return "\n".join(lines)
 
 
