@@ -48,7 +48,7 @@ TRACKER_MASTER_TABLE = StateTable(
         "idle",
         {"name": "requested", "timeout": DEFAULT_STATE_TIMEOUTS["requested"], "on_timeout": "releasing"},
         {"name": "started", "timeout": DEFAULT_STATE_TIMEOUTS["started"], "on_timeout": "releasing"},
-        {"name": "processing", "timeout": "per command", "on_timeout": "releasing"},
+        {"name": "processing", "timeout": "2..20 (per command)", "on_timeout": "releasing"},
         "completed",
         "error",
         {"name": "releasing", "timeout": DEFAULT_STATE_TIMEOUTS["releasing"], "on_timeout": "waiting_init"},
@@ -70,8 +70,8 @@ TRACKER_MASTER_TABLE = StateTable(
         Transition("slave_initialized", ["releasing", "aborting"], "idle"),
         Transition("timeout", ["releasing", "aborting"], "waiting_init"),
         Transition("slave_reset", ["idle", *_ACTIVE, "releasing", "aborting"], "waiting_init"),
-        Transition("link_down", ["waiting_init", "idle", *_ACTIVE, "completed", "error", "releasing", "aborting"],
-                   "offline"),
+        # completed and error are left in the same callback that entered them (release follows at once).
+        Transition("link_down", ["waiting_init", "idle", *_ACTIVE, "releasing", "aborting"], "offline"),
     ],
     initial="offline",
 )
