@@ -1,0 +1,42 @@
+"""Random bytes on the wire never crash the gateway side: they are counted, decoded or refused."""
+
+from __future__ import annotations
+
+import asyncio
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from gateway.clock import ScaledClock
+from gateway.tracker import TrackerClient
+from gateway.transport import VirtualBus, tracker_pdo_keys
+from protocol.tracker_frames import INPUT_FRAME_SIZE
+from tests.gateway.tracker.conftest import quick_config
+
+payloads = st.lists(st.one_of(st.binary(min_size=INPUT_FRAME_SIZE, max_size=INPUT_FRAME_SIZE),
+                              st.binary(max_size=120)), min_size=1, max_size=40)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(frames=payloads)
+def test_master_and_consumer_survive_random_input_frames(frames):
+    async def run() -> None:
+        bus = VirtualBus()
+        keys = tracker_pdo_keys("fuzz", "m")
+        client = TrackerClient(bus.transport(*keys.master()), ScaledClock(100.0), quick_config())
+        client.start()
+        try:
+            for f in frames:
+                bus.publish(keys.pdo_in, f)
+                await asyncio.sleep(0)
+            await asyncio.sleep(0)
+            good = sum(len(f) == INPUT_FRAME_SIZE for f in frames)
+            assert client.frames == len(frames)
+            assert client.malformed == len(frames) - good
+            assert client.consumer.valid + client.invalid == good
+            assert client.state in {s if isinstance(s, str) else s["name"]
+                                    for s in client.master.machine.states}
+        finally:
+            await client.stop()
+
+    asyncio.run(run())
