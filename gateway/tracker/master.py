@@ -139,8 +139,10 @@ class CommandMaster:
     async def execute(self, command: str, arguments: Sequence[float | int] = ()) -> TimedMeasurement | None:
         """Run one command to Completed; returns the held measurement (stationary) or None."""
         if self._pending is not None:
+            running = self._pending
+            what = f"JobID {running.job_id}" if running.job_id >= 0 else "waiting for the tracker to be ready"
             raise TrackerCommandError(command, FailureReason.BUSY, self.state,
-                                      detail=f"{self._pending.command} (JobID {self._pending.job_id}) is running")
+                                      detail=f"{running.command} ({what}) is running")
         try:
             spec = self.profile.command(command)
             words = spec.encode_arguments(arguments)
@@ -160,6 +162,12 @@ class CommandMaster:
         except TrackerCommandError as exc:
             if exc.command == "(wait for ready)":
                 raise TrackerCommandError(command, exc.reason, exc.state, detail=exc.detail) from None
+            raise
+        except asyncio.CancelledError:
+            # The caller gave up (e.g. its own timeout): do not leave the job running on the tracker.
+            if self.state in _ACTIVE:
+                self._note(f"{command} cancelled by the caller; aborting JobID {self.out.job_id}")
+                self.trigger("abort_requested")
             raise
         finally:
             self._pending = None
@@ -258,7 +266,7 @@ class CommandMaster:
                 self._note(f"slave left Status 0x01 without a request (status {r.status:#04x})")
                 self.trigger("slave_reset")
             return
-        if state not in _ACTIVE or self._pending is None:
+        if state not in _ACTIVE:
             return
         if r.job_id != self.out.job_id:
             if state != "requested":

@@ -400,3 +400,18 @@ async def test_link_down_from_every_waiting_state(clock, state):
         assert client.state == "idle" and out.encode() == bytes(28)
     finally:
         await client.stop()
+
+
+async def test_cancelled_caller_aborts_the_job(crafted):
+    client, slave = crafted
+    await bring_up(client, slave)
+    task = asyncio.create_task(client.stationary("precise"))
+    await settle()
+    await slave.send("PROCESSING", 2, command="STATIONARY_MEASUREMENT")
+    task.cancel()
+    await settle()
+    assert task.cancelled() and client.state == "aborting"
+    out = await slave.send("ERROR", 2, command="STATIONARY_MEASUREMENT", error=ERR["COMMAND_ABORTED"])
+    assert out.control == 0
+    await slave.send("INITIALIZED", 2)
+    assert client.state == "idle" and not client.master.busy
