@@ -92,6 +92,11 @@ class _Job:
     samples: int = 0
 
 
+def _log_crash(task: asyncio.Task[None]) -> None:
+    if not task.cancelled() and task.exception() is not None:
+        log.error("simulated tracker stopped: its bus cycle failed", exc_info=task.exception())
+
+
 class SimTracker:
     """Simulated laser tracker on a frame transport.
 
@@ -146,6 +151,8 @@ class SimTracker:
         self.frames_published = 0
         self.requests_received = 0
         self.malformed_requests = 0
+        #: Poses from the target source that were not rigid transforms (samples marked invalid).
+        self.bad_target_poses = 0
         #: Every command the slave accepted or refused: (cell time, JobID, command name, outcome).
         self.command_log: list[tuple[float, int, str, str]] = []
 
@@ -198,6 +205,7 @@ class SimTracker:
             return
         self.attach()
         self._task = asyncio.get_running_loop().create_task(self._run(), name="sim-tracker-cycle")
+        self._task.add_done_callback(_log_crash)
 
     async def stop(self) -> None:
         """Stop the bus cycle and close the transport."""
@@ -483,9 +491,14 @@ class SimTracker:
         stamp = max(0, round(now * 1e9))
         if pose is None or not valid:
             return InputFrame(0, self._beam[0], self._beam[1], 0.0, (0.0, 0.0, 0.0, 0.0), stamp)
+        try:
+            q = matrix_to_quaternion(pose[:3, :3])
+        except ProtocolError as exc:  # a target source handed us something that is not a pose
+            self.bad_target_poses += 1
+            log.warning("simulated tracker: target pose rejected (%s); sample marked invalid", exc)
+            return InputFrame(0, self._beam[0], self._beam[1], 0.0, (0.0, 0.0, 0.0, 0.0), stamp)
         hz, v, d_mm = jobs.angles_of(self.profile, pose[:3, 3])
         self._beam = (hz, v)
-        q = matrix_to_quaternion(pose[:3, :3])
         return InputFrame(self.profile.valid_bit, hz, v, d_mm / 1000.0,
                           (float(q[0]), float(q[1]), float(q[2]), float(q[3])), stamp)
 

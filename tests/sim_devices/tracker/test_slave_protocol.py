@@ -313,3 +313,16 @@ async def test_power_off_from_every_state(bench, state):
     bench.sim.power_off()
     assert bench.sim.state == "off"
     assert await bench.cycle() is None
+
+
+async def test_a_bad_pose_from_the_target_source_is_an_invalid_sample(make_bench):
+    class Broken:
+        def tmac_pose(self, cell_time):
+            T = np.eye(4)
+            T[:3, :3] *= 2.0  # not a rotation
+            return T
+
+    b = make_bench(target=Broken())
+    await b.booted()
+    f = await b.cycle()
+    assert not f.status & P.valid_bit and b.sim.bad_target_poses >= 1
