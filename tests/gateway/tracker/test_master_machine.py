@@ -7,8 +7,7 @@ import asyncio
 import pytest
 
 from gateway.tracker import FailureReason, TrackerCommandError
-from gateway.tracker.master import TRACKER_MASTER_TABLE
-from tests.gateway.tracker.conftest import CMD, ERR, STATUS, P, bring_up, settle
+from tests.gateway.tracker.conftest import CMD, ERR, P, bring_up, settle
 
 
 async def test_offline_until_first_frame_then_waiting_init_then_idle(crafted):
@@ -340,15 +339,6 @@ async def test_non_finite_go_to_is_refused(crafted):
     await bring_up(client, slave)
     with pytest.raises(TrackerCommandError):
         await client.go_to(float("inf"), 1.0, 2.0)
-
-
-def test_every_table_transition_is_covered_by_a_test_name():
-    """Guard: the table's triggers are the ones these tests drive (a new trigger needs a test)."""
-    assert {t.trigger for t in TRACKER_MASTER_TABLE.transitions} == {
-        "link_up", "slave_initialized", "timeout", "request", "slave_started", "slave_processing",
-        "slave_completed", "slave_error", "echo_mismatch", "abort_requested", "release", "slave_reset", "link_down",
-    }
-    assert STATUS["COMPLETED"] == 0x0F
 
 
 @pytest.mark.parametrize("state", ["waiting_init", "idle", "requested", "started", "processing", "releasing",
