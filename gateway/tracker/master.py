@@ -124,17 +124,23 @@ class CommandMaster:
         """True while a command is in flight."""
         return self._pending is not None
 
-    async def wait_idle(self, timeout: float) -> None:
-        """Wait until the master is idle; TrackerCommandError (LINK_OFFLINE / NOT_READY) after `timeout`."""
+    async def _wait_for_state(self, states: set[str], timeout: float) -> bool:
+        """Wait until the machine is in one of `states`; False after `timeout` cell seconds."""
         try:
             async with self.clock.timeout(timeout):
-                while self.state != "idle":
+                while self.state not in states:
                     self._state_changed.clear()
                     await self._state_changed.wait()
         except TimeoutError:
+            return False
+        return True
+
+    async def wait_idle(self, timeout: float) -> None:
+        """Wait until the master is idle; TrackerCommandError (LINK_OFFLINE / NOT_READY) after `timeout`."""
+        if not await self._wait_for_state({"idle"}, timeout):
             reason = FailureReason.LINK_OFFLINE if self.state == "offline" else FailureReason.NOT_READY
             raise TrackerCommandError("(wait for ready)", reason, self.state,
-                                      detail=f"not idle within {timeout:g} s") from None
+                                      detail=f"not idle within {timeout:g} s")
 
     async def execute(self, command: str, arguments: Sequence[float | int] = ()) -> TimedMeasurement | None:
         """Run one command to Completed; returns the held measurement (stationary) or None."""
@@ -181,11 +187,14 @@ class CommandMaster:
         self._fail(FailureReason.ABORTED, detail="abort requested")
         self.trigger("abort_requested")
         limit = self.config.state_timeout("aborting") or DEFAULT_STATE_TIMEOUTS["aborting"]
-        try:
-            await self.wait_idle(2 * limit)
-        except TrackerCommandError as exc:
-            raise TrackerCommandError("abort", FailureReason.TIMEOUT, self.state,
-                                      detail="the tracker did not return to Status 0x01") from exc
+        # aborting ends in idle (done), waiting_init (its timeout fired) or offline (link lost)
+        await self._wait_for_state({"idle", "waiting_init", "offline"}, 2 * limit)
+        if self.state == "offline":
+            raise TrackerCommandError("abort", FailureReason.LINK_OFFLINE, "aborting",
+                                      detail="the link went down before the tracker confirmed the abort")
+        if self.state != "idle":
+            raise TrackerCommandError("abort", FailureReason.TIMEOUT, "aborting",
+                                      detail="the tracker did not return to Status 0x01")
 
     def stop(self) -> None:
         """Fail the command in flight (the client is closing) and cancel the state timer."""

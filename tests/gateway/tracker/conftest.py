@@ -68,7 +68,9 @@ def robust_config(**overrides) -> TrackerLinkConfig:
 
 @pytest.fixture
 def clock() -> ScaledClock:
-    return ScaledClock(100.0)
+    """10x: the shortest timeout used with crafted frames (1 s cell) is 100 ms of wall time, far
+    above the setup steps between frames even on a loaded machine."""
+    return ScaledClock(10.0)
 
 
 @pytest.fixture

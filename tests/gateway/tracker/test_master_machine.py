@@ -149,7 +149,7 @@ async def test_timeout_in_each_waiting_state(crafted, clock, state):
 async def test_processing_timeout_is_per_command(crafted, clock):
     client, slave = crafted
     client.master.config = client.master.config.__class__(
-        offline_timeout_s=1000.0, processing_timeouts={"SET_TARGET": 0.2})
+        offline_timeout_s=1000.0, processing_timeouts={"SET_TARGET": 1.0})
     await bring_up(client, slave)
     task = asyncio.create_task(client.set_target(3))
     await settle()
@@ -157,7 +157,7 @@ async def test_processing_timeout_is_per_command(crafted, clock):
     t0 = clock.now()
     with pytest.raises(TrackerCommandError) as info:
         await task
-    assert 0.2 <= clock.now() - t0 < 1.0
+    assert 1.0 <= clock.now() - t0 < 5.0  # its own 1 s, not the 30 s fallback
     assert info.value.reason is FailureReason.TIMEOUT
 
 
@@ -354,7 +354,7 @@ async def test_link_down_from_every_waiting_state(clock, state):
     timeouts = {"waiting_init": 50.0, "requested": 50.0, "started": 50.0, "processing": 50.0,
                 "releasing": 50.0, "aborting": 50.0}
     client = TrackerClient(bus.transport(*keys.master()), clock,
-                           quick_config(offline_timeout_s=0.5, state_timeouts=timeouts))
+                           quick_config(offline_timeout_s=1.0, state_timeouts=timeouts))
     client.start()
     try:
         await slave.send("ENTRY", 0, version=0)
@@ -384,8 +384,9 @@ async def test_link_down_from_every_waiting_state(clock, state):
                 await task
             assert info.value.reason in (FailureReason.LINK_OFFLINE, FailureReason.ABORTED)
         if abort is not None:
-            with pytest.raises(TrackerCommandError):
+            with pytest.raises(TrackerCommandError) as info:
                 await abort
+            assert info.value.reason is FailureReason.LINK_OFFLINE
         out = await slave.send("INITIALIZED", 2)  # link back: master starts over from all-zero requests
         assert client.state == "idle" and out.encode() == bytes(28)
     finally:
