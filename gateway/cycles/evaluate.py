@@ -1,0 +1,130 @@
+"""Evaluation of measured features of an inspection plan, in the part frame.
+
+Input: the probe-ball centres of each point, already mapped into the part frame, and the
+approach direction of each point. Every fit is made on ball centres and then compensated by the
+tip radius on the material side (gateway.metrology.compensate_probe); per-point surface points
+for a thickness are the ball centres moved one radius along the approach (the contact normal of
+a flat surface).
+
+Each evaluation returns a JSON-ready `result` (stored with the feature, used by the report) and
+the list of tolerance `checks` (stored as results, sent to the PLC).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gateway.cli.fit import fit_json
+from gateway.cycles.plan import Feature, InspectionPlan, Tolerance
+from gateway.metrology import (
+    axis_angle_deg,
+    compensate_probe,
+    fit_circle_3d,
+    fit_cylinder,
+    fit_plane,
+    fit_sphere,
+    flatness,
+    thickness,
+)
+from gateway.metrology.results import PlaneFit
+
+
+@dataclass(frozen=True)
+class Check:
+    """One checked value of a feature."""
+
+    feature: str
+    name: str
+    actual: float
+    nominal: float | None = None
+    lower: float | None = None
+    upper: float | None = None
+    unit: str = "mm"
+
+    @property
+    def passed(self) -> bool | None:
+        """None when the value has no tolerance."""
+        if self.nominal is None or self.lower is None or self.upper is None:
+            return None
+        deviation = self.actual - self.nominal
+        return self.lower <= deviation <= self.upper
+
+    @property
+    def deviation(self) -> float | None:
+        """actual - nominal."""
+        return None if self.nominal is None else self.actual - self.nominal
+
+
+@dataclass
+class FeatureEvaluation:
+    """A feature's evaluated result and its checks."""
+
+    feature: str
+    type: str
+    result: dict[str, Any]
+    checks: list[Check] = field(default_factory=list)
+    surface: Any = None  # the compensated fit, for features that refer to this one
+
+    @property
+    def passed(self) -> bool:
+        """True when every toleranced check passed."""
+        return all(c.passed is not False for c in self.checks)
+
+
+def _check(feature: Feature, name: str, actual: float, unit: str = "mm") -> Check:
+    tol: Tolerance | None = feature.tolerances.get(name)
+    if tol is None:
+        return Check(feature.name, name, float(actual), unit=unit)
+    return Check(feature.name, name, float(actual), tol.nominal, tol.lower, tol.upper, unit)
+
+
+def evaluate_feature(plan: InspectionPlan, feature: Feature, tips_part: NDArray[np.float64],
+                     approach_part: NDArray[np.float64], rings: NDArray[np.int_] | None,
+                     earlier: dict[str, FeatureEvaluation]) -> FeatureEvaluation:
+    """Fit, compensate and check one feature from its ball centres (part frame, mm)."""
+    r = plan.tip_radius_mm
+    tips = np.asarray(tips_part, dtype=np.float64)
+    if feature.type == "plane":
+        mean_approach = approach_part.mean(axis=0)
+        centres = fit_plane(tips, up=-mean_approach)  # normal towards the probe: material below
+        surface = compensate_probe(centres, r, "outside")
+        result = {**fit_json(surface), "flatness": flatness(centres), "points_part": tips}
+        return FeatureEvaluation(feature.name, "plane", result, [_check(feature, "flatness", flatness(centres))],
+                                 surface)
+    if feature.type == "thickness":
+        reference = earlier[feature.reference or ""].surface
+        if not isinstance(reference, PlaneFit):
+            raise ValueError(f"thickness {feature.name}: reference {feature.reference} is not a plane")
+        surface_points = tips + r * approach_part
+        nominal = feature.tolerances["thickness"].nominal if "thickness" in feature.tolerances else 0.0
+        stats = thickness(reference, surface_points, nominal)
+        result = {"reference": feature.reference, "nominal": nominal, "min": stats.min, "max": stats.max,
+                  "mean": stats.mean, "std": stats.std, "n": stats.n, "distances": stats.distances,
+                  "deviations": stats.deviations, "points_part": surface_points}
+        # every point must lie in the band: the extremes carry the tolerance
+        checks = [_check(feature, "thickness", stats.min), _check(feature, "thickness", stats.max)]
+        checks = [Check(c.feature, name, c.actual, c.nominal, c.lower, c.upper)
+                  for c, name in zip(checks, ("thickness_min", "thickness_max"), strict=True)]
+        checks += [Check(feature.name, "thickness_mean", stats.mean), Check(feature.name, "thickness_std", stats.std)]
+        return FeatureEvaluation(feature.name, "thickness", result, checks)
+    if feature.type == "cylinder":
+        axis_ref = feature.axis_reference if feature.axis_reference is not None else np.array([0.0, 0.0, 1.0])
+        centres = fit_cylinder(tips, rings=rings, axis_hint=axis_ref)
+        surface = compensate_probe(centres, r, feature.side)  # type: ignore[arg-type]
+        angle = axis_angle_deg(surface.axis, axis_ref)
+        result = {**fit_json(surface), "axis_angle_deg": angle, "points_part": tips}
+        checks = [_check(feature, "diameter", surface.diameter), _check(feature, "axis_angle", angle, "deg")]
+        return FeatureEvaluation(feature.name, "cylinder", result, checks, surface)
+    if feature.type == "circle":
+        centres = fit_circle_3d(tips)
+        surface = compensate_probe(centres, r, feature.side)  # type: ignore[arg-type]
+        return FeatureEvaluation(feature.name, "circle", {**fit_json(surface), "points_part": tips},
+                                 [_check(feature, "diameter", surface.diameter)], surface)
+    centres = fit_sphere(tips)
+    surface = compensate_probe(centres, r, feature.side)  # type: ignore[arg-type]
+    return FeatureEvaluation(feature.name, "sphere", {**fit_json(surface), "points_part": tips},
+                             [_check(feature, "diameter", surface.diameter)], surface)
