@@ -113,6 +113,8 @@ class PointStep:
     approach: NDArray[np.float64] | None = None
     probing: bool = True
     ring: int = 0
+    #: Poses passed before `pose` (no probing, no measurement), e.g. a retract above the part.
+    via: tuple[tuple[float, float, float, float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -252,6 +254,11 @@ class CycleOrchestrator:
 
     async def _try_point(self, step: PointStep, attempt: int) -> PointRecord | str:
         try:
+            for via in step.via:
+                passed = await self.robot.move(via, None, False)
+                if not passed.reached:
+                    self.robot_failed()
+                    return f"via pose not reached ({passed.detail})"
             move = await self.robot.move(step.pose, step.approach, step.probing)
         except GatewayError as exc:
             self.robot_failed()

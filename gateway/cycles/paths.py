@@ -3,7 +3,9 @@
 For each point the robot TCP (the probe-ball centre) is sent to a start pose `standoff_mm`
 before the contact position, along the approach direction, and then probes along the approach
 until the tip touches (HALT falls). The nominal contact position of the ball centre is the
-surface point minus `tip_radius` along the approach.
+surface point minus `tip_radius` along the approach. On the way to each start pose the TCP
+first rises (or descends) to `plan.clearance_mm` above the part frame's origin, so no move
+crosses a wall of the part.
 
 Tilts (source 5.1.4): the probe is tilted so it does not hit overhangs. Around a feature the
 neighbourhood is split into 8 segments of 45 deg (angle of the point about the feature centre,
@@ -52,6 +54,8 @@ class ProbeTarget:
     approach_robot: NDArray[np.float64]    # unit direction of the probing motion
     contact_tip_robot: NDArray[np.float64]  # nominal ball centre at contact
     start_pose: tuple[float, float, float, float, float, float]  # KUKA X Y Z A B C of the TCP (tip)
+    #: Poses passed on the way to the start pose: straight up to the clearance height and across.
+    via_poses: tuple[tuple[float, float, float, float, float, float], ...] = ()
 
     @property
     def kuka_orientation(self) -> tuple[float, float, float]:
@@ -60,17 +64,26 @@ class ProbeTarget:
 
 
 def feature_targets(plan: InspectionPlan, feature: Feature, T_robot_part: NDArray[np.float64]) -> list[ProbeTarget]:
-    """Probe targets of one feature, in measuring order."""
+    """Probe targets of one feature, in measuring order.
+
+    Tilt segments are taken in the robot frame (the tilts are robot B and C angles); between
+    points the TCP retracts to `plan.clearance_mm` above the part frame's z = 0 and crosses there.
+    """
     a0, b0, c0 = plan.tool_orientation
+    centre_robot = None if feature.centre is None else apply(T_robot_part, feature.centre)
+    up_robot = rotate(T_robot_part, np.array([0.0, 0.0, 1.0]))
     targets = []
     for seq, point in enumerate(feature.points):
         surface = apply(T_robot_part, point.position)
         approach = rotate(T_robot_part, point.approach)
         contact = surface - plan.tip_radius_mm * approach
         start = contact - plan.standoff_mm * approach
-        d_b, d_c = tilt_offsets(point.position, feature.centre, feature.side, plan.tilt_deg)
-        pose = (float(start[0]), float(start[1]), float(start[2]), a0, b0 + d_b, _wrap(c0 + d_c))
-        targets.append(ProbeTarget(feature.name, seq, point.ring, surface, approach, contact, pose))
+        d_b, d_c = tilt_offsets(surface, centre_robot, feature.side, plan.tilt_deg)
+        orientation = (a0, b0 + d_b, _wrap(c0 + d_c))
+        pose = (float(start[0]), float(start[1]), float(start[2]), *orientation)
+        above = start + (plan.clearance_mm - float((start - T_robot_part[:3, 3]) @ up_robot)) * up_robot
+        via = ((float(above[0]), float(above[1]), float(above[2]), *orientation),)
+        targets.append(ProbeTarget(feature.name, seq, point.ring, surface, approach, contact, pose, via))
     return targets
 
 

@@ -84,7 +84,8 @@ class InspectionPlan:
     tip_radius_mm: float = 2.5
     standoff_mm: float = 10.0
     tilt_deg: float = 10.0
-    tool_orientation: tuple[float, float, float] = (0.0, 0.0, 180.0)
+    tool_orientation: tuple[float, float, float] = (180.0, 0.0, 0.0)
+    clearance_mm: float = 60.0
     measurement: str = "touch"
     retries: int = 1
 
@@ -210,12 +211,13 @@ def plan_from_dict(data: dict[str, Any]) -> InspectionPlan:
         if f.reference and (f.reference not in names or names.index(f.reference) > names.index(f.name)):
             raise InputDataError(f"feature {f.name}: reference {f.reference!r} must be a feature measured before it")
     fixture = tuple(float(v) for v in _vec(head.get("fixture", [0, 0, 0, 0, 0, 0]), 6, "plan.fixture"))
-    tool = tuple(float(v) for v in _vec(head.get("tool_orientation", [0, 0, 180]), 3, "plan.tool_orientation"))
+    tool = tuple(float(v) for v in _vec(head.get("tool_orientation", [180, 0, 0]), 3, "plan.tool_orientation"))
     return InspectionPlan(
         name=str(head.get("name", "unnamed")), number=int(head.get("number", 0)),
         description=str(head.get("description", "")), fixture=fixture, features=features,  # type: ignore[arg-type]
         tip_radius_mm=float(head.get("tip_radius_mm", 2.5)), standoff_mm=float(head.get("standoff_mm", 10.0)),
         tilt_deg=float(head.get("tilt_deg", 10.0)), tool_orientation=tool,  # type: ignore[arg-type]
+        clearance_mm=float(head.get("clearance_mm", 60.0)),
         measurement=str(head.get("measurement", "touch")), retries=int(head.get("retries", 1)),
     )
 

@@ -53,6 +53,9 @@ def test_targets_in_robot_frame() -> None:
     assert pad0.approach_robot == pytest.approx([0, 0, -1])
     assert pad0.contact_tip_robot == pytest.approx(expected_surface + [0, 0, 2.5])
     assert pad0.start_pose[:3] == pytest.approx(expected_surface + [0, 0, 12.5])
+    # the TCP crosses at the clearance height above the part frame's origin, straight above the start
+    assert pad0.via_poses[0][:3] == pytest.approx([*pad0.start_pose[:2], 300.0 + plan.clearance_mm])
+    assert pad0.kuka_orientation == pytest.approx(pad0.via_poses[0][3:])
     bore = [t for t in targets if t.feature == "bore"]
     for t in bore:  # contact ball centre is tip radius inside the wall
         assert np.linalg.norm(t.contact_tip_robot[:2] - [800.0, -200.0]) == pytest.approx(27.5)
