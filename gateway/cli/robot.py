@@ -17,7 +17,7 @@ import os
 import numpy as np
 
 from gateway.cli.common import CliFailure, print_json
-from gateway.cli.robot_tracker import tracker_available, tracker_probe
+from gateway.cli.robot_tracker import tracker_probe
 from gateway.clock import make_clock
 from gateway.io.factory import IOConfig
 from gateway.robot.factory import build_robot_side
@@ -47,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     probe.add_argument("--world", default="default", help="world: 'default', 'deviating' or a .toml path")
     probe.add_argument("--io", choices=("modbus", "canopen", "virtual"), default="modbus",
                        help="I/O backend between gateway and simulated Automation Interface")
-    probe.add_argument("--time-scale", type=float, default=10.0, help="cell time runs this much faster")
+    probe.add_argument("--time-scale", type=float, default=5.0, help="cell time runs this much faster")
     probe.add_argument("--seed", type=int, default=0, help="seed of the simulated noise")
     probe.add_argument("--tracker-mode", choices=("fast", "standard", "precise"), default="standard",
                        help="stationary measurement of the simulated tracker (0.5 / 2 / 5 s)")
@@ -99,7 +99,7 @@ def _free_port() -> int:
 async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: tuple[float, float, float]) -> int:
     from sim_devices.world.cell import build_sim_cell
 
-    use_tracker = tracker_available() and not args.no_tracker
+    use_tracker = not args.no_tracker
 
     clock = make_clock(args.time_scale)
     zport = _free_port()
@@ -165,7 +165,7 @@ async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: 
                 "tip_centre": tip_noisy,
                 "T_tracker_tmac": T_tracker_tmac,
                 "source": "world T-Mac pose at the touch + AT960-like noise (U = 15 um + 6 um/m as 2 sigma)"
-                          + ("" if use_tracker else "; the tracker simulator is not installed or was skipped"),
+                          + "; --no-tracker was given",
             }
     doc = {
         "frame": "tracker",

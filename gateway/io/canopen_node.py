@@ -31,6 +31,8 @@ class CanopenIONode(DigitalIO):
     heartbeat_timeout = 1.0
     #: Cell seconds between checks of the heartbeat age.
     monitor_period = 0.02
+    #: The silence must also last this many wall seconds (robust to event-loop stalls at high scale).
+    min_wall_heartbeat_timeout = 0.5
     #: Wall seconds an SDO transfer may take (canopen's own timer runs on the wall clock).
     sdo_timeout = 0.3
     #: Lower bound of any wall-clock wait (s), so a fast scaled clock does not spin the CPU.
@@ -80,6 +82,11 @@ class CanopenIONode(DigitalIO):
             network, self.network = self.network, None
             await asyncio.to_thread(network.disconnect)
 
+    @property
+    def effective_heartbeat_timeout(self) -> float:
+        """Cell seconds of heartbeat silence that take the link down (wall floor applied)."""
+        return max(self.heartbeat_timeout, self.clock.to_cell(self.min_wall_heartbeat_timeout))
+
     # -- heartbeat ---------------------------------------------------------------------------
     def _on_heartbeat_thread(self, state: int) -> None:
         if self._loop is not None and not self._loop.is_closed():
@@ -100,7 +107,7 @@ class CanopenIONode(DigitalIO):
             await asyncio.sleep(max(self.min_wall_period, self.clock.to_wall(self.monitor_period)))
             if self._link_up and self._last_heartbeat is not None:
                 silent = self.clock.now() - self._last_heartbeat
-                if silent > self.heartbeat_timeout:
+                if silent > self.effective_heartbeat_timeout:
                     self._set_link(
                         False,
                         f"CANopen node {self.node_id} heartbeat silent for {silent:.2f} s; "

@@ -40,7 +40,7 @@ class ModbusRemoteIO(DigitalIO):
     #: Lower bound of any wall-clock wait (s), so a fast scaled clock does not spin the CPU.
     min_wall_period = 0.002
     #: Lower bound of the pymodbus request timeout (wall s).
-    min_wall_timeout = 0.25
+    min_wall_timeout = 0.5
 
     def __init__(self, clock: Clock, host: str, port: int, device_id: int = 1) -> None:
         super().__init__(clock)

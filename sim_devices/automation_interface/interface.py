@@ -37,6 +37,9 @@ class AutomationInterface:
     watchdog_silence = 2.0
     #: Cell seconds between two checks of the heartbeat age.
     check_period = 0.01
+    #: WATCHDOG also waits this many *wall* seconds of silence, so a fast scaled clock on a
+    #: loaded machine (event-loop stalls of tens of ms) does not trip it spuriously.
+    min_wall_silence = 0.5
 
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
@@ -72,14 +75,16 @@ class AutomationInterface:
             await self.clock.sleep(self.check_period)
 
     def _check_watchdog(self) -> None:
-        alive = (
-            self._last_toggle is not None
-            and self.clock.now() - self._last_toggle <= self.watchdog_silence
-            and not self.watchdog_forced_low
-        )
+        silent = self._last_toggle is None or self.clock.now() - self._last_toggle > self.effective_silence
+        alive = not silent and not self.watchdog_forced_low
         if alive != self._watchdog:
             self._watchdog = alive
             self._changed()
+
+    @property
+    def effective_silence(self) -> float:
+        """Cell seconds of heartbeat silence that drop WATCHDOG (watchdog_silence, wall floor applied)."""
+        return max(self.watchdog_silence, self.clock.to_cell(self.min_wall_silence))
 
     # -- gateway side (I/O image) ----------------------------------------------------------------
     def input_image(self) -> int:

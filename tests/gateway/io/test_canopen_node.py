@@ -75,13 +75,13 @@ async def test_node_that_stops_its_heartbeat_is_lost_then_recovered():
         await until(lambda: supervisor.ready, clock)
         device.stop_heartbeat()
         t_silent = clock.now()
-        await until(lambda: not io.link_up, clock, timeout=2.0)
-        assert clock.now() - t_silent >= CanopenIONode.heartbeat_timeout - CanopenIONode.heartbeat_period
+        await until(lambda: not io.link_up, clock, timeout=3 * io.effective_heartbeat_timeout)
+        assert clock.now() - t_silent >= io.effective_heartbeat_timeout - CanopenIONode.heartbeat_period
         assert supervisor.state == "faulted"
         assert "heartbeat silent" in reasons[0]
         assert not io.level(Line.WATCHDOG)  # a lost node reads as all lines low
         device.resume_heartbeat()
-        await until(lambda: supervisor.state == "awaiting_reset", clock, timeout=2.0)
+        await until(lambda: supervisor.state == "awaiting_reset", clock, timeout=10.0)
         assert await supervisor.reset()
     finally:
         await _teardown(ai, device, io, supervisor)

@@ -85,8 +85,8 @@ async def test_watchdog_falls_when_gateway_heartbeat_stops():
         await until(lambda: supervisor.ready, clock)
         await supervisor.stop()  # the gateway stops heartbeating but the link stays up
         t_stop = clock.now()
-        await until(lambda: not io.level(Line.WATCHDOG), clock)
-        assert clock.now() - t_stop >= ai.watchdog_silence * 0.9
+        await until(lambda: not io.level(Line.WATCHDOG), clock, timeout=3 * ai.effective_silence)
+        assert clock.now() - t_stop >= ai.effective_silence - supervisor.heartbeat_period
         assert not ai.robot_input(1)
     finally:
         await _teardown(ai, module, io, supervisor)

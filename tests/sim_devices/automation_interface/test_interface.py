@@ -17,8 +17,8 @@ async def test_watchdog_follows_heartbeat_and_falls_after_silence():
         ai.apply_output_image(1 << HEARTBEAT_BIT)
         assert ai.watchdog and ai.input_image() >> WATCHDOG_BIT & 1
         t_last = clock.now()
-        await until(lambda: not ai.watchdog, clock, timeout=3 * ai.watchdog_silence)
-        assert clock.now() - t_last >= ai.watchdog_silence
+        await until(lambda: not ai.watchdog, clock, timeout=3 * ai.effective_silence)
+        assert clock.now() - t_last >= ai.effective_silence >= ai.watchdog_silence
         ai.apply_output_image(0)  # a toggle brings it back
         assert ai.watchdog
     finally:
