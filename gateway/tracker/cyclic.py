@@ -144,7 +144,8 @@ class CyclicConsumer:
                 listener(True)
         r = frame.response
         held = r.status == self._completed and r.command_id == self._stationary_id
-        m = TimedMeasurement.stamp(convert_measurement(frame, self.profile), now, STATIONARY if held else CYCLIC)
+        m = TimedMeasurement.stamp(convert_measurement(frame, self.profile), now, STATIONARY if held else CYCLIC,
+                                   bytes(payload))
         self.latest = m
         if m.valid:
             self.valid += 1

@@ -23,11 +23,15 @@ class TimedMeasurement(TrackerMeasurement):
 
     cell_time: float = 0.0
     source: str = CYCLIC
+    #: The 88 wire bytes the measurement was decoded from (kept with every recorded point).
+    raw: bytes | None = None
 
     @classmethod
-    def stamp(cls, m: TrackerMeasurement, cell_time: float, source: str = CYCLIC) -> TimedMeasurement:
+    def stamp(cls, m: TrackerMeasurement, cell_time: float, source: str = CYCLIC,
+              raw: bytes | None = None) -> TimedMeasurement:
         """Wrap a converted measurement."""
-        return cls(m.position_mm, m.rotation, m.quaternion, m.status, m.timestamp, m.valid, cell_time, source)
+        raw = raw if raw is not None else getattr(m, "raw", None)
+        return cls(m.position_mm, m.rotation, m.quaternion, m.status, m.timestamp, m.valid, cell_time, source, raw)
 
     @property
     def measurement(self) -> TrackerMeasurement:

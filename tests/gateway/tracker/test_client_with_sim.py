@@ -158,7 +158,10 @@ async def test_malformed_frames_are_counted_and_dropped(cell):
     frames = client.frames
     for junk in (b"", b"\x00" * 27, b"\xff" * 89):
         bus.publish(keys.pdo_in, junk)
-    await client.clock.sleep(0.2)
+    for _ in range(100):  # good frames keep coming after the junk (bounded wait, load tolerant)
+        await client.clock.sleep(0.05)
+        if client.frames > frames + 3:
+            break
     assert client.malformed == 3 and client.frames > frames + 3
     assert client.online and client.state == "idle"
 
