@@ -77,7 +77,8 @@ def feature_targets(plan: InspectionPlan, feature: Feature, T_robot_part: NDArra
         surface = apply(T_robot_part, point.position)
         approach = rotate(T_robot_part, point.approach)
         contact = surface - plan.tip_radius_mm * approach
-        start = contact - plan.standoff_mm * approach
+        standoff = plan.standoff_mm if feature.standoff_mm is None else feature.standoff_mm
+        start = contact - standoff * approach
         d_b, d_c = tilt_offsets(surface, centre_robot, feature.side, plan.tilt_deg)
         orientation = (a0, b0 + d_b, _wrap(c0 + d_c))
         pose = (float(start[0]), float(start[1]), float(start[2]), *orientation)

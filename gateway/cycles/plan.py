@@ -70,6 +70,7 @@ class Feature:
     tolerances: dict[str, Tolerance] = field(default_factory=dict)
     axis_reference: NDArray[np.float64] | None = None
     centre: NDArray[np.float64] | None = None  # feature centre in the part frame (for tilt segments)
+    standoff_mm: float | None = None  # overrides the plan's standoff (small bores)
 
 
 @dataclass(frozen=True)
@@ -203,6 +204,7 @@ def plan_from_dict(data: dict[str, Any]) -> InspectionPlan:
             axis_reference=_unit(_vec(raw["axis_reference"], 3, f"{where}.axis_reference"), where)
             if "axis_reference" in raw else None,
             centre=centre,
+            standoff_mm=float(raw["standoff_mm"]) if "standoff_mm" in raw else None,
         ))
     if not features:
         raise InputDataError("plan has no features")

@@ -1,0 +1,191 @@
+"""The measurement service: runs calibration and inspection cycles end to end.
+
+It binds the orchestrator to the robot and tracker ports, the durable store and the plant bus:
+a run is recorded as `running` before the first move, every point is committed before the next
+move, features and checked values are stored when evaluated, the run is finished (passed /
+failed / done / aborted) with a summary, and the summary is published on the plant bus.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gateway.clock import Clock
+from gateway.cycles.calibration import (
+    CalibrationResult,
+    CalibrationSettings,
+    calibration_features,
+    evaluate_calibration,
+)
+from gateway.cycles.evaluate import FeatureEvaluation, evaluate_feature
+from gateway.cycles.orchestrator import (
+    CycleAborted,
+    CycleOrchestrator,
+    CycleProgress,
+    FeatureSteps,
+    PointRecord,
+    PointStep,
+    RobotPort,
+    TrackerPort,
+)
+from gateway.cycles.paths import feature_targets
+from gateway.cycles.plan import InspectionPlan
+from gateway.errors import GatewayError
+from gateway.plant_bus import PlantBus
+from gateway.storage import Store
+from protocol.transforms import apply, compose, from_kuka, invert, make_transform, rotate
+
+log = logging.getLogger(__name__)
+
+ProgressCallback = Callable[[CycleProgress], None]
+
+
+class NoCalibrationError(GatewayError):
+    """An inspection was asked for before any workspace calibration was stored."""
+
+
+@dataclass
+class CycleOutcome:
+    """What a finished (or aborted) run gives back to its caller (e.g. the PLC action)."""
+
+    run_id: int
+    kind: str
+    status: str
+    summary: dict[str, Any]
+    reason: str | None = None
+
+    @property
+    def passed(self) -> bool | None:
+        """Inspection verdict (None for a calibration or an aborted run)."""
+        return self.summary.get("passed")
+
+
+def T_dkp_table(dkp_offset_mm: float) -> NDArray[np.float64]:
+    """The table surface frame in the DKP root frame: `dkp_offset_mm` straight up."""
+    return make_transform(np.eye(3), (0.0, 0.0, dkp_offset_mm))
+
+
+@dataclass
+class MeasurementService:
+    """Runs cycles against a robot port and a tracker port, durably."""
+
+    robot: RobotPort
+    tracker: TrackerPort
+    store: Store
+    clock: Clock
+    plans: dict[int, InspectionPlan]
+    calibration_settings: CalibrationSettings = field(default_factory=CalibrationSettings)
+    plant_bus: PlantBus | None = None
+    #: Probe-ball centre in the T-Mac frame (mm), from the probe's definition.
+    tip_in_tmac: NDArray[np.float64] = field(default_factory=lambda: np.array([0.0, 0.0, -130.0]))
+    retries: int = 1
+    current: CycleOrchestrator | None = None
+
+    def abort(self, reason: str) -> None:
+        """Abort the running cycle (WATCHDOG loss, I/O link loss ...) with a recorded reason."""
+        if self.current is not None:
+            self.current.abort(reason)
+
+    def _orchestrator(self, run_id: int, measurement: str, tip: NDArray[np.float64],
+                      progress: ProgressCallback | None) -> CycleOrchestrator:
+        self.current = CycleOrchestrator(self.robot, self.tracker, self.store, self.clock, run_id, tip_in_tmac=tip,
+                                         measurement=measurement, retries=self.retries, on_progress=progress)
+        return self.current
+
+    def _finish(self, run_id: int, kind: str, status: str, summary: dict[str, Any],
+                reason: str | None = None) -> CycleOutcome:
+        self.store.finish_run(run_id, status, summary, reason)
+        outcome = CycleOutcome(run_id, kind, status, summary, reason)
+        if self.plant_bus is not None:
+            self.plant_bus.publish_run(run_id, {"kind": kind, "status": status, "reason": reason, **summary})
+            self.plant_bus.set_state(state="idle", last_run=run_id)
+        self.current = None
+        return outcome
+
+    # -- calibration ------------------------------------------------------------------------
+    async def calibrate(self, progress: ProgressCallback | None = None) -> CycleOutcome:
+        """Run the workspace calibration and store it as a new calibration version."""
+        settings = self.calibration_settings
+        run_id = self.store.start_run("calibration", {"n_poses": settings.n_poses, "seed": settings.seed})
+        if self.plant_bus is not None:
+            self.plant_bus.set_state(state="calibrating", run_id=run_id)
+        # Registration poses measure the T-Mac itself; touches measure the ball centre.
+        features = calibration_features(settings)
+        result: dict[str, CalibrationResult] = {}
+        orchestrator = self._orchestrator(run_id, settings.measurement, self.tip_in_tmac, progress)
+        try:
+            records = await orchestrator.run(features, lambda f, recs: None)
+            result["cal"] = evaluate_calibration(records, settings)
+        except CycleAborted as exc:
+            return self._finish(run_id, "calibration", "aborted", {"point": orchestrator.progress.point}, exc.reason)
+        except GatewayError as exc:
+            self.store.record_event("cycle", "error", f"calibration evaluation failed: {exc}", run_id=run_id)
+            return self._finish(run_id, "calibration", "error", {}, str(exc))
+        cal = result["cal"]
+        version = self.store.save_calibration(cal.transforms(), cal.quality, run_id=run_id)
+        summary = {"calibration_version": version, **cal.quality, "T_robot_dkp": cal.T_robot_dkp,
+                   "T_tracker_robot": cal.T_tracker_robot, "T_tracker_dkp": cal.T_tracker_dkp}
+        return self._finish(run_id, "calibration", "done", summary)
+
+    # -- inspection -------------------------------------------------------------------------
+    def inspection_features(self, plan: InspectionPlan, T_robot_part: NDArray[np.float64]) -> list[FeatureSteps]:
+        """The plan's probe targets as orchestrator steps."""
+        return [FeatureSteps(f.name, f.type, [
+            PointStep(t.feature, t.seq, t.start_pose, t.approach_robot, True, t.ring, t.via_poses)
+            for t in feature_targets(plan, f, T_robot_part)]) for f in plan.features]
+
+    async def inspect(self, plan_number: int, progress: ProgressCallback | None = None) -> CycleOutcome:
+        """Run an inspection plan against the latest calibration."""
+        plan = self.plans.get(plan_number)
+        if plan is None:
+            raise GatewayError(f"no inspection plan number {plan_number}; known: {sorted(self.plans)}")
+        calibration = self.store.calibration()
+        if calibration is None:
+            raise NoCalibrationError("no workspace calibration stored: run the calibration action first")
+        T = calibration["transforms"]
+        T_table_part = from_kuka(*plan.fixture)
+        offset = self.calibration_settings.dkp_offset_mm
+        T_robot_part = compose(T["T_robot_dkp"], T_dkp_table(offset), T_table_part)
+        T_part_tracker = invert(compose(T["T_tracker_dkp"], T_dkp_table(offset), T_table_part))
+        run_id = self.store.start_run("inspection", {"plan_number": plan_number}, plan=plan.name,
+                                      calibration=calibration["version"])
+        if self.plant_bus is not None:
+            self.plant_bus.set_state(state="inspecting", run_id=run_id, plan=plan.name)
+        evaluations: dict[str, FeatureEvaluation] = {}
+
+        def evaluate(feature_steps: FeatureSteps, records: list[PointRecord]) -> None:
+            feature = plan.feature(feature_steps.name)
+            tips = apply(T_part_tracker, np.array([r.tip_tracker for r in records]))
+            approach = rotate(T_part_tracker @ T["T_tracker_robot"], np.array([r.step.approach for r in records]))
+            rings = np.array([r.step.ring for r in records])
+            ev = evaluate_feature(plan, feature, tips, approach, rings if feature.type == "cylinder" else None,
+                                  evaluations)
+            evaluations[feature.name] = ev
+            self.store.record_feature(run_id, ev.feature, ev.type, ev.result)
+            for c in ev.checks:
+                self.store.record_result(run_id, c.feature, c.name, actual=c.actual, nominal=c.nominal,
+                                         lower_tol=c.lower, upper_tol=c.upper, unit=c.unit, passed=c.passed)
+
+        orchestrator = self._orchestrator(run_id, plan.measurement, self.tip_in_tmac, progress)
+        try:
+            await orchestrator.run(self.inspection_features(plan, T_robot_part), evaluate)
+        except CycleAborted as exc:
+            return self._finish(run_id, "inspection", "aborted", {"point": orchestrator.progress.point}, exc.reason)
+        except GatewayError as exc:
+            self.store.record_event("cycle", "error", f"inspection evaluation failed: {exc}", run_id=run_id)
+            return self._finish(run_id, "inspection", "error", {}, str(exc))
+        passed = all(ev.passed for ev in evaluations.values())
+        summary = {"plan": plan.name, "plan_number": plan_number, "passed": passed,
+                   "calibration_version": calibration["version"],
+                   "features": {name: {"passed": ev.passed,
+                                       "checks": {c.name: {"actual": c.actual, "nominal": c.nominal,
+                                                           "deviation": c.deviation, "passed": c.passed}
+                                                  for c in ev.checks}}
+                                for name, ev in evaluations.items()}}
+        return self._finish(run_id, "inspection", "passed" if passed else "failed", summary)
