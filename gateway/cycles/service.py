@@ -117,17 +117,15 @@ class MeasurementService:
             self.plant_bus.set_state(state="calibrating", run_id=run_id)
         # Registration poses measure the T-Mac itself; touches measure the ball centre.
         features = calibration_features(settings)
-        result: dict[str, CalibrationResult] = {}
         orchestrator = self._orchestrator(run_id, settings.measurement, self.tip_in_tmac, progress)
         try:
             records = await orchestrator.run(features, lambda f, recs: None)
-            result["cal"] = evaluate_calibration(records, settings)
+            cal: CalibrationResult = evaluate_calibration(records, settings)
         except CycleAborted as exc:
             return self._finish(run_id, "calibration", "aborted", {"point": orchestrator.progress.point}, exc.reason)
         except GatewayError as exc:
             self.store.record_event("cycle", "error", f"calibration evaluation failed: {exc}", run_id=run_id)
             return self._finish(run_id, "calibration", "error", {}, str(exc))
-        cal = result["cal"]
         version = self.store.save_calibration(cal.transforms(), cal.quality, run_id=run_id)
         summary = {"calibration_version": version, **cal.quality, "T_robot_dkp": cal.T_robot_dkp,
                    "T_tracker_robot": cal.T_tracker_robot, "T_tracker_dkp": cal.T_tracker_dkp}
