@@ -1,0 +1,1 @@
+"""Line PLC link: register map, Modbus TCP/RTU server, PlcAction handshake, action registry."""

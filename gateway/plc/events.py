@@ -1,0 +1,48 @@
+"""Events of the PLC link: every refusal and every handshake step is recorded, never raised."""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+_log = logging.getLogger("gateway.plc")
+
+
+@dataclass(frozen=True)
+class PlcEvent:
+    """One recorded event: `kind` is a stable machine-readable name, `message` is for operators."""
+
+    time: float
+    kind: str
+    message: str
+    fields: dict[str, Any] = field(default_factory=dict)
+
+
+class EventLog:
+    """A bounded in-memory record of events, mirrored to the `gateway.plc` logger."""
+
+    #: Events kept in memory (oldest dropped first).
+    capacity = 2000
+
+    def __init__(self, now: Any = None) -> None:
+        self._now = now or (lambda: 0.0)
+        self._events: deque[PlcEvent] = deque(maxlen=self.capacity)
+
+    def record(self, kind: str, message: str, level: int = logging.INFO, **fields: Any) -> PlcEvent:
+        """Record an event and log it."""
+        event = PlcEvent(float(self._now()), kind, message, dict(fields))
+        self._events.append(event)
+        _log.log(level, "%s: %s %s", kind, message, fields or "")
+        return event
+
+    def of_kind(self, kind: str) -> list[PlcEvent]:
+        """Recorded events of one kind, oldest first."""
+        return [e for e in self._events if e.kind == kind]
+
+    def __iter__(self):
+        return iter(list(self._events))
+
+    def __len__(self) -> int:
+        return len(self._events)
