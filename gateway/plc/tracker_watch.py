@@ -1,0 +1,52 @@
+"""Holds RobotReady at 0 (CellStatus 10) while the tracker link is offline."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+
+from gateway.clock import Clock
+from gateway.plc.handshake import Handshake
+from gateway.plc.register_map import CellStatus
+from gateway.plc.tracker_actions import TrackerApi
+
+BLOCKER_NAME = "tracker"
+
+
+class TrackerLinkWatch:
+    """Mirrors the tracker client's `online` flag into a handshake blocker.
+
+    The tracker client exposes link state as a property, so this samples it; the Modbus
+    handshake itself never polls.
+    """
+
+    #: Cell seconds between samples of the tracker's `online` flag.
+    period_s = 0.1
+
+    def __init__(self, tracker: TrackerApi, handshake: Handshake, clock: Clock) -> None:
+        self.tracker = tracker
+        self.handshake = handshake
+        self.clock = clock
+        self._task: asyncio.Task | None = None
+
+    def sample(self) -> None:
+        """Update the blocker from the tracker's current link state."""
+        self.handshake.set_blocker(BLOCKER_NAME, not self.tracker.online, CellStatus.TRACKER_OFFLINE)
+
+    async def start(self) -> None:
+        """Sample now, then every period."""
+        self.sample()
+        self._task = asyncio.create_task(self._loop(), name="plc-tracker-watch")
+
+    async def _loop(self) -> None:
+        while True:
+            await self.clock.sleep(self.period_s)
+            self.sample()
+
+    async def stop(self) -> None:
+        """Stop sampling."""
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
