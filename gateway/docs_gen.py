@@ -52,6 +52,7 @@ def state_machines_markdown() -> str:
 #: Generated file (relative to the repository root) -> function producing its content.
 GENERATED_DOCS: dict[str, Callable[[], str]] = {
     "docs/state-machines.md": state_machines_markdown,
+    "docs/register-map.md": lambda: importlib.import_module("gateway.plc.register_map").as_markdown(),
 }
 
 

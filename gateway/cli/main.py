@@ -12,7 +12,7 @@ from gateway.errors import GatewayError
 from protocol.errors import ProtocolError
 
 #: CLI modules under gateway.cli, each with `register(subparsers)`. Order = order in --help.
-SUBCOMMAND_MODULES = ["frame", "docs", "demo"]
+SUBCOMMAND_MODULES = ["frame", "docs", "demo", "regmap", "up"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,51 @@
+"""`gateway up`: build the cell from its configuration and serve until interrupted."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import signal
+import sys
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the `up` subcommand."""
+    p = subparsers.add_parser("up", help="start the cell (built-in default or --config FILE) and serve until Ctrl-C")
+    p.add_argument("--config", metavar="FILE", help="cell configuration (TOML); default: the built-in cell")
+    p.add_argument("--time-scale", type=float, metavar="K", help="run cell time K times faster (overrides config)")
+    p.add_argument("--modbus-port", type=int, metavar="PORT", help="Modbus TCP port (overrides plc.port)")
+    p.set_defaults(func=_up)
+
+
+def _up(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from gateway.cell import build_cell, load_config
+
+    config = load_config(args.config)
+    if args.time_scale is not None:
+        if not args.time_scale > 0:
+            from gateway.cli.common import CliFailure
+
+            raise CliFailure(f"--time-scale must be > 0, got {args.time_scale}")
+        config = dataclasses.replace(config, time_scale=args.time_scale)
+    if args.modbus_port is not None:
+        config = dataclasses.replace(config, plc=dataclasses.replace(config.plc, port=args.modbus_port))
+    asyncio.run(_serve(build_cell(config)))
+    return 0
+
+
+async def _serve(cell) -> None:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError):
+            loop.add_signal_handler(sig, stop.set)
+    async with cell:
+        c = cell.config
+        print(f"gateway up: Modbus TCP on {c.plc.host}:{c.plc.port} (unit id {c.plc.unit_id}, word order "
+              f"{c.plc.word_order}), tracker {c.tracker.kind}, time scale {c.time_scale:g}; Ctrl-C to stop",
+              flush=True)
+        await stop.wait()
+    print("gateway up: stopped", file=sys.stderr, flush=True)
