@@ -100,8 +100,10 @@ class Handshake:
         self._heartbeat_task = self._task = None
 
     async def _heartbeat(self) -> None:
-        while True:
-            await self.clock.sleep(self.heartbeat_period_s)
+        beat_at = self.clock.now()
+        while True:  # fixed rate: sleep until the next multiple of the period, no drift
+            beat_at += self.heartbeat_period_s
+            await self.clock.sleep_until(beat_at)
             self.image.set("Heartbeat", (int(self.image.get("Heartbeat")) + 1) & 0xFFFF)
 
     # --- blockers ---------------------------------------------------------------------------

@@ -6,7 +6,7 @@ write into here, so TCP and RTU servers built on one image always agree.
 
 from __future__ import annotations
 
-from gateway.plc.register_map import REGISTER_MAP, RegisterEntry, Table, entry, table_span
+from gateway.plc.register_map import MIRRORS, REGISTER_MAP, RegisterEntry, Table, entry, table_span
 from protocol.registers import WordOrder, decode_value, encode_value
 
 
@@ -22,8 +22,17 @@ class RegisterImage:
 
     # --- typed access -----------------------------------------------------------------------
     def set(self, name: str, value: float | int | bool) -> None:
-        """Write a value by map name (encoded with the image's word order)."""
-        self.set_entry(entry(name), value)
+        """Write a value by map name (encoded with the image's word order); copies follow their source."""
+        e = entry(name)
+        self.set_entry(e, value)
+        if e.bit is not None and e.table is Table.INPUT:
+            self._sync_mirrors()
+        elif name in MIRRORS:
+            self.set_entry(entry(MIRRORS[name]), value)
+
+    def _sync_mirrors(self) -> None:
+        for source, copy in MIRRORS.items():
+            self.set_entry(entry(copy), self.get_entry(entry(source)))
 
     def set_entry(self, e: RegisterEntry, value: float | int | bool) -> None:
         """Write a value of a map entry."""

@@ -7,7 +7,8 @@ Tables and directions:
 
 - coils (rw, FC 1/5/15): the request pulse ``PlcActionRequest``;
 - discrete inputs (r, FC 2): ``RobotReady``, ``Busy``, ``Done``, ``Error``;
-- holding registers (rw, FC 3/6/16): ``PlcAction`` and the arguments of every action;
+- holding registers (FC 3/6/16): ``PlcAction`` and the arguments of every action (rw), and
+  read-only copies of the status words for FC 3-only clients;
 - input registers (r, FC 4): heartbeat, status, ErrorID, progress and results.
 
 Multi-register values (u32, f32, f64) use one word order for the whole map (a setting,
@@ -124,6 +125,10 @@ REGISTER_MAP: tuple[RegisterEntry, ...] = (
        "Held until the next request."),
     _R("PlcAction", H, 0, "u16", "rw", "", "Action number (see the action table). Latched on the rising "
        "edge of PlcActionRequest; an unknown number gives ErrorID 100 and runs nothing."),
+    _R("HoldingHandshakeStatus", H, 1, "u16", "r", "", "Read-only copy of HandshakeStatus for clients that read "
+       "holding registers only (FC 3)."),
+    _R("HoldingErrorID", H, 2, "u16", "r", "", "Read-only copy of ErrorID (FC 3)."),
+    _R("HoldingHeartbeat", H, 3, "u16", "r", "", "Read-only copy of Heartbeat (FC 3)."),
     # --- arguments -----------------------------------------------------------------------
     _R("GoToHz", H, 10, "f32", "rw", "rad", "Action 1: horizontal angle Hz.", minimum=-_TWO_PI, maximum=_TWO_PI),
     _R("GoToV", H, 12, "f32", "rw", "rad", "Action 1: vertical (zenith) angle V.", minimum=-_TWO_PI, maximum=_TWO_PI),
@@ -183,6 +188,11 @@ REGISTER_MAP: tuple[RegisterEntry, ...] = (
     _R("CalibResidualRms", IN, 74, "f32", "r", "mm", "Calibration: RMS position residual. " + FILLED_LATER),
     _R("CalibRotationResidual", IN, 76, "f32", "r", "deg", "Calibration: RMS rotation residual. " + FILLED_LATER),
 )
+
+#: Read-only holding copies kept equal to their input-register source (source -> copy).
+MIRRORS: dict[str, str] = {
+    "HandshakeStatus": "HoldingHandshakeStatus", "ErrorID": "HoldingErrorID", "Heartbeat": "HoldingHeartbeat",
+}
 
 _BY_NAME = {e.name: e for e in REGISTER_MAP}
 assert len(_BY_NAME) == len(REGISTER_MAP), "register names must be unique"
