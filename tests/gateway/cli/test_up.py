@@ -1,0 +1,52 @@
+"""`gateway up` as a process: serves Modbus on the configured port until SIGINT/SIGTERM."""
+
+from __future__ import annotations
+
+import asyncio
+import signal
+import sys
+
+import pytest
+from pymodbus.client import AsyncModbusTcpClient
+
+from tests.conftest import free_tcp_port
+
+
+async def _start(*args: str) -> asyncio.subprocess.Process:
+    return await asyncio.create_subprocess_exec(sys.executable, "-m", "gateway", "up", *args,
+                                                stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+async def test_up_serves_the_plc_link_until_interrupted(tmp_path, sig):
+    cfg = tmp_path / "cell.toml"
+    cfg.write_text("[plc]\nword_order = 'CDAB'\n[tracker]\nkind = 'none'\n")
+    port = free_tcp_port()
+    proc = await _start("--config", str(cfg), "--modbus-port", str(port), "--time-scale", "50")
+    try:
+        line = (await asyncio.wait_for(proc.stdout.readline(), 20)).decode()
+        assert f"Modbus TCP on 127.0.0.1:{port}" in line and "word order CDAB" in line and "time scale 50" in line
+        c = AsyncModbusTcpClient("127.0.0.1", port=port, timeout=2, retries=0)
+        assert await c.connect()
+        assert (await c.read_discrete_inputs(0, count=4, device_id=1)).bits[:4] == [True, False, False, False]
+        await c.write_register(0, 90, device_id=1)
+        await c.write_coil(0, True, device_id=1)
+        await c.write_coil(0, False, device_id=1)
+        assert (await c.read_input_registers(1, count=2, device_id=1)).registers == [0b0101, 0]
+        c.close()
+        proc.send_signal(sig)
+        assert await asyncio.wait_for(proc.wait(), 20) == 0
+    finally:
+        if proc.returncode is None:
+            proc.kill()
+            await proc.wait()
+
+
+async def test_up_with_a_bad_config_exits_with_a_one_line_error(tmp_path):
+    cfg = tmp_path / "cell.toml"
+    cfg.write_text("[plc]\nword_order = 'XYZW'\n")
+    proc = await _start("--config", str(cfg))
+    _, err = await asyncio.wait_for(proc.communicate(), 20)
+    assert proc.returncode == 2
+    assert err.decode().strip().splitlines() == [
+        f"gateway: error: {cfg} [plc]: word_order must be one of ABCD, CDAB, BADC, DCBA, got 'XYZW'"]
