@@ -32,6 +32,7 @@ _READ_TABLE = {1: Table.COIL, 2: Table.DISCRETE, 3: Table.HOLDING, 4: Table.INPU
                5: Table.COIL, 15: Table.COIL, 6: Table.HOLDING, 16: Table.HOLDING, 22: Table.HOLDING,
                23: Table.HOLDING}
 _REQUEST = entry("PlcActionRequest")
+_SPANS = {t: table_span(t) for t in Table}
 
 
 #: Addresses 0..SERVED_RANGE-1 of every table reach the hook (a multiple of 16).
@@ -104,7 +105,7 @@ class ModbusFrontEnd:
 
     def _read(self, function_code: int, table: Table, start_address: int, address: int, count: int,
               registers: list[int]) -> ExcCodes | None:
-        span = table_span(table)
+        span = _SPANS[table]
         if table.is_bit_table:
             # pymodbus passes bit tables as packed 16-bit words: `count` words from address // 16.
             if address >= span:
