@@ -16,10 +16,16 @@ FILES = sorted(ST_DIR.glob("*.st"))
 PREFIXES = ("ADR_", "BIT_", "ACTION_", "ERR_", "CELL_", "XFER_")
 
 
+_TREES: dict[Path, Tree] = {}
+
+
 def parse(path: Path) -> Tree:
-    result = parse_source_code(path.read_text(encoding="utf-8"), fn=str(path))
-    assert result.exception is None, f"{path.name} does not parse: {result.exception}"
-    return result.tree
+    """The blark parse tree of one ST file (parsed once per test session; blark takes seconds)."""
+    if path not in _TREES:
+        result = parse_source_code(path.read_text(encoding="utf-8"), fn=str(path))
+        assert result.exception is None, f"{path.name} does not parse: {result.exception}"
+        _TREES[path] = result.tree
+    return _TREES[path]
 
 
 def global_constants(tree: Tree) -> dict[str, int]:

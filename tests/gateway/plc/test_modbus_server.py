@@ -215,10 +215,13 @@ async def test_blocker_on_the_wire_and_fault_reset(clock):
 async def test_heartbeat_moves_on_the_wire(clock):
     async with running_cell(clock) as cell:
         c = await client_for(cell)
+        period = cell.handshake.heartbeat_period_s
+        t0 = clock.now()
         first = (await inputs(c, 0))[0]
-        await clock.sleep(3 * cell.handshake.heartbeat_period_s)
+        await clock.sleep(3 * period)
         second = (await inputs(c, 0))[0]
-        assert 2 <= second - first <= 4
+        elapsed = clock.now() - t0  # at least 3 periods; more when the machine is loaded
+        assert 2 <= second - first <= elapsed / period + 1
         c.close()
 
 
