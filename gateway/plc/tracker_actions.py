@@ -44,6 +44,15 @@ class TrackerApi(Protocol):
         ...
 
 
+#: TrackerCommandError.reason values (gateway.tracker.errors.FailureReason) with their own ErrorID;
+#: every other reason (tracker error, timeout, busy, aborted, ...) is ErrorID 201.
+REASON_ERROR_IDS: dict[str, ErrorID] = {
+    "link offline": ErrorID.TRACKER_OFFLINE,
+    "slave not initialized": ErrorID.TRACKER_OFFLINE,
+    "invalid measurement": ErrorID.MEASUREMENT_INVALID,
+}
+
+
 class _TrackerAction:
     number: int
     #: Cell seconds before the handshake gives up (ErrorID 106, fault latched).
@@ -66,8 +75,8 @@ class _TrackerAction:
         except ActionFailed:
             raise
         except self.command_error as exc:
-            raise ActionFailed(ErrorID.TRACKER_COMMAND_FAILED, f"tracker: {exc}",
-                               {"TrackerErrorCode": tracker_error_code(exc)}) from exc
+            error_id = REASON_ERROR_IDS.get(str(getattr(exc, "reason", "")), ErrorID.TRACKER_COMMAND_FAILED)
+            raise ActionFailed(error_id, f"tracker: {exc}", {"TrackerErrorCode": tracker_error_code(exc)}) from exc
 
     async def command(self, args: LatchedArguments) -> ActionResult:
         raise NotImplementedError
@@ -79,7 +88,7 @@ def tracker_error_code(exc: BaseException) -> int:
     if code is None:
         return 0
     try:
-        return max(0, min(0xFFFF, int(getattr(code, "value", code))))
+        return max(0, min(0xFFFF, int(code)))
     except (TypeError, ValueError):
         return 0
 

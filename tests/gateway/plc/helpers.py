@@ -48,8 +48,8 @@ class SleepAction:
 class BenchTrackerError(Exception):
     """Stands in for gateway.tracker.errors.TrackerCommandError (has .tracker_error and .reason)."""
 
-    def __init__(self, tracker_error: int, reason: str) -> None:
-        super().__init__(reason)
+    def __init__(self, tracker_error: int | None, reason: str, detail: str = "") -> None:
+        super().__init__(f"{reason} {detail}")
         self.tracker_error = tracker_error
         self.reason = reason
 

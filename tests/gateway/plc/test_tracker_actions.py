@@ -62,7 +62,7 @@ async def test_action_3_set_target_and_tracker_error_code(clock):
     async with running_cell(clock, tracker=tracker) as cell:
         async with SimLinePlc(port=cell.config.plc.port, clock=clock) as plc:
             ok = await plc.run_action(3, {"TargetId": 7})
-            tracker.fail_next = BenchTrackerError(4, "invalid driving arguments")
+            tracker.fail_next = BenchTrackerError(4, "tracker error", "invalid driving arguments")
             bad = await plc.run_action(3, {"TargetId": 9})
             code = await plc.read_value(13, "u16")
             again = await plc.run_action(3, {"TargetId": 9})
@@ -97,3 +97,17 @@ async def test_timeout_aborts_the_tracker_command(clock):
             status = await plc.read_value(3, "u16")
     assert out.error and out.error_id == ErrorID.ACTION_TIMEOUT and status == CellStatus.FAULT_LATCHED
     assert tracker.calls == [("stationary", 2), ("abort",)]
+
+
+@pytest.mark.parametrize(("reason", "error_id"), [("link offline", ErrorID.TRACKER_OFFLINE),
+                                                  ("slave not initialized", ErrorID.TRACKER_OFFLINE),
+                                                  ("timeout", ErrorID.TRACKER_COMMAND_FAILED),
+                                                  ("busy", ErrorID.TRACKER_COMMAND_FAILED)])
+async def test_failure_reasons_map_to_error_ids(clock, reason, error_id):
+    tracker = BenchTracker(clock)
+    async with running_cell(clock, tracker=tracker) as cell:
+        async with SimLinePlc(port=cell.config.plc.port, clock=clock) as plc:
+            tracker.fail_next = BenchTrackerError(None, reason)
+            out = await plc.run_action(1, {"GoToHz": 0.1, "GoToV": 1.5, "GoToDistance": 3.0})
+            code = await plc.read_value(13, "u16")
+    assert out.error and out.error_id == error_id and code == 0
