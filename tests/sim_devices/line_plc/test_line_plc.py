@@ -83,3 +83,22 @@ async def test_disconnect_mid_action_still_finds_the_outcome(clock):
         again = await plc.run_action(3)
         plc.close()
     assert out.done and again.done and len(slow.runs) == 2
+
+
+async def test_command_line_runs_cycles_and_prints_outcomes(clock):
+    import asyncio
+    import json
+    import sys
+
+    async with running_cell(clock) as cell:
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "sim_devices.line_plc", "--port", str(cell.config.plc.port), "--action", "90",
+            "--cycles", "2", "--time-scale", "50", stdout=asyncio.subprocess.PIPE)
+        out, _ = await asyncio.wait_for(proc.communicate(), 30)
+        refused = await asyncio.create_subprocess_exec(
+            sys.executable, "-m", "sim_devices.line_plc", "--port", str(cell.config.plc.port), "--action", "2",
+            "--time-scale", "50", stdout=asyncio.subprocess.PIPE)
+        out2, _ = await asyncio.wait_for(refused.communicate(), 30)
+    lines = [json.loads(line) for line in out.decode().splitlines()]
+    assert proc.returncode == 0 and [(d["done"], d["latched_action"]) for d in lines] == [(True, 90)] * 2
+    assert refused.returncode == 1 and json.loads(out2)["error_id"] == ErrorID.ACTION_NOT_AVAILABLE
