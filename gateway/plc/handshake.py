@@ -8,7 +8,10 @@ watchdog, latched fault, ...) are set by other subsystems through `set_blocker` 
 shows the lowest active blocker code.
 
 The machine is driven by events only: the Modbus front end calls `request_edge()` from inside the
-write request that raised PlcActionRequest, and the action task calls `finish`/`fail`.
+write request that raised PlcActionRequest, and the action task calls `finish`/`fail`. Every
+transition and callback is synchronous (a plain `transitions.Machine`; only the action runs as
+a task), so a transition is atomic on the event loop and Busy is set before the write that
+raised the request is answered.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import asyncio
 import contextlib
 import logging
 
-from transitions.extensions.asyncio import AsyncMachine
+from transitions import Machine
 
 from gateway.clock import Clock
 from gateway.plc.actions import (
@@ -78,8 +81,7 @@ class Handshake:
         self._latched: LatchedArguments | None = None
         self._task: asyncio.Task | None = None
         self._heartbeat_task: asyncio.Task | None = None
-        self._lock = asyncio.Lock()
-        self.machine = AsyncMachine(model=self, **HANDSHAKE_TABLE.machine_kwargs())
+        self.machine = Machine(model=self, **HANDSHAKE_TABLE.machine_kwargs())
         if registry.handler(ActionNumber.FAULT_RESET) is None:
             registry.register(FaultResetAction(self.clear_fault))
         self.publish()
@@ -140,10 +142,9 @@ class Handshake:
     # --- events from the Modbus front end ---------------------------------------------------
     async def request_edge(self) -> None:
         """The rising edge of PlcActionRequest: judge, latch and start (or refuse)."""
-        async with self._lock:
-            number = int(self.image.get("PlcAction"))
-            self._refusal = self._judge(number)
-            await self.request()
+        number = int(self.image.get("PlcAction"))
+        self._refusal = self._judge(number)
+        self.request()
 
     def _judge(self, number: int) -> ErrorID:
         if self.state == "busy":
@@ -175,17 +176,17 @@ class Handshake:
                            error_id=int(self._refusal), action=int(self.image.get("PlcAction")),
                            cell_status=int(self.image.get("CellStatus")))
 
-    async def report_refusal(self) -> None:
+    def report_refusal(self) -> None:
         """After a refused request in idle/done/error: Error = 1 with the ErrorID."""
         self._count_refusal()
         self.image.set("ErrorID", int(self._refusal))
         self.image.set("TrackerErrorCode", 0)
 
-    async def report_busy_refusal(self) -> None:
+    def report_busy_refusal(self) -> None:
         """After a request while busy: count it, leave Busy/Done/Error alone."""
         self._count_refusal()
 
-    async def start_action(self) -> None:
+    def start_action(self) -> None:
         """After an accepted request: clear outputs, then run the action as a task."""
         args = self._latched
         assert args is not None
@@ -229,18 +230,18 @@ class Handshake:
         except Exception as exc:  # a handler bug must not kill the link: report and latch a fault
             self.latch_fault(f"action {args.action} raised {type(exc).__name__}: {exc}")
             result = ActionResult({}, ErrorID.INTERNAL_ERROR, repr(exc))
-        async with self._lock:
-            for name, value in result.registers.items():
-                self.image.set(name, value)
-            self.image.set("ErrorID", int(result.error_id))
-            self._task = None
-            if result.ok:
-                self.events.record("action_done", f"action {args.action} done", action=args.action)
-                await self.finish()
-            else:
-                self.events.record("action_error", f"action {args.action}: {result.message}",
-                                   level=logging.WARNING, action=args.action, error_id=int(result.error_id))
-                await self.fail()
+        # results first, then the flag: all in one synchronous step, so no read sees Done without them
+        for name, value in result.registers.items():
+            self.image.set(name, value)
+        self.image.set("ErrorID", int(result.error_id))
+        self._task = None
+        if result.ok:
+            self.events.record("action_done", f"action {args.action} done", action=args.action)
+            self.finish()
+        else:
+            self.events.record("action_error", f"action {args.action}: {result.message}",
+                               level=logging.WARNING, action=args.action, error_id=int(result.error_id))
+            self.fail()
 
     async def wait_idle(self) -> None:
         """Wait until no action is running (for shutdown and tests)."""

@@ -25,14 +25,8 @@ class RegisterImage:
         """Write a value by map name (encoded with the image's word order); copies follow their source."""
         e = entry(name)
         self.set_entry(e, value)
-        if e.bit is not None and e.table is Table.INPUT:
-            self._sync_mirrors()
-        elif name in MIRRORS:
-            self.set_entry(entry(MIRRORS[name]), value)
-
-    def _sync_mirrors(self) -> None:
-        for source, copy in MIRRORS.items():
-            self.set_entry(entry(copy), self.get_entry(entry(source)))
+        if e.table is Table.INPUT and e.address in _MIRROR_WORDS:
+            self.words[Table.HOLDING][_MIRROR_WORDS[e.address]] = self.words[Table.INPUT][e.address]
 
     def set_entry(self, e: RegisterEntry, value: float | int | bool) -> None:
         """Write a value of a map entry."""
@@ -84,6 +78,11 @@ class RegisterImage:
                     word |= 1 << i
             out.append(word)
         return out
+
+
+#: Input-register address -> holding-register address of its read-only copy (single words).
+_MIRROR_WORDS = {entry(src).address: entry(dst).address for src, dst in MIRRORS.items()}
+assert all(entry(src).count == 1 for src in MIRRORS)
 
 
 def _rounded16(n: int) -> int:

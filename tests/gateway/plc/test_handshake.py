@@ -50,6 +50,7 @@ async def test_idle_busy_done_then_done_busy_error_then_error_busy_done(fast_clo
     await request(hs, image, 3)                                   # idle -> busy
     assert hs.state == "busy" and flags(image) == (0, 1, 0, 0)
     assert int(image.get("CellStatus")) == CellStatus.BUSY
+    await asyncio.sleep(0.001)                                    # let the action task start
     assert (int(image.get("ProgressPoint")), int(image.get("RunId"))) == (1, 77)
     await hs.wait_idle()                                          # busy -> done
     assert hs.state == "done" and flags(image) == (1, 0, 1, 0)
