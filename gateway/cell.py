@@ -64,9 +64,16 @@ class PlcConfig:
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """[tracker]"""
+    """[tracker] (and [sim.tracker] for the embedded simulated tracker)."""
 
+    #: "simulated": embedded simulated AT960; "external": a tracker already on Zenoh; "none".
     kind: str = "simulated"
+    #: Zenoh endpoint: the embedded simulated tracker listens here, the gateway connects to it.
+    endpoint: str = "tcp/127.0.0.1:7447"
+    #: Further [tracker] keys: gateway.tracker.config.TrackerLinkConfig fields (key_prefix, timeouts, ...).
+    link: dict[str, Any] = field(default_factory=dict)
+    #: [sim.tracker] settings (see gateway.cli.sim.SIM_TRACKER_DEFAULTS).
+    sim: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -79,7 +86,7 @@ class CellConfig:
     source: str = "<built-in>"
 
 
-TRACKER_KINDS = ("simulated", "none")
+TRACKER_KINDS = ("simulated", "external", "none")
 
 
 def _section(data: dict[str, Any], key: str, where: str) -> dict[str, Any]:
@@ -125,6 +132,13 @@ def parse_config(text: str, source: str = "<string>") -> CellConfig:
     kind = _typed(tracker, "kind", str, "simulated", f"{source} [tracker]")
     if kind not in TRACKER_KINDS:
         raise ConfigError(f"{source} [tracker]: kind must be one of {', '.join(TRACKER_KINDS)}, got {kind!r}")
+    endpoint = _typed(tracker, "endpoint", str, "tcp/127.0.0.1:7447", f"{source} [tracker]")
+    if "/" not in endpoint:
+        raise ConfigError(f"{source} [tracker]: endpoint must look like 'tcp/127.0.0.1:7447', got {endpoint!r}")
+    link = {k: v for k, v in tracker.items() if k not in ("kind", "endpoint")}
+    sim = _section(_section(data, "sim", source), "tracker", f"{source} [sim]")
+    if kind != "none":
+        _check_tracker_settings(link, sim, source)
     where = f"{source} [plc.rtu]"
     rtu_cfg = RtuConfig(
         enabled=_typed(rtu, "enabled", bool, False, where), port=_typed(rtu, "port", str, "", where),
@@ -139,9 +153,22 @@ def parse_config(text: str, source: str = "<string>") -> CellConfig:
         time_scale=time_scale,
         plc=PlcConfig(host=_typed(plc, "host", str, "127.0.0.1", f"{source} [plc]"), port=port, unit_id=unit_id,
                       word_order=word_order, rtu=rtu_cfg),
-        tracker=TrackerConfig(kind=kind),
+        tracker=TrackerConfig(kind=kind, endpoint=endpoint, link=link, sim=dict(sim)),
         source=source,
     )
+
+
+def _check_tracker_settings(link: dict[str, Any], sim: dict[str, Any], source: str) -> None:
+    from gateway.cli.sim import sim_tracker_settings
+    from gateway.tracker.config import TrackerLinkConfig
+
+    try:
+        TrackerLinkConfig.from_mapping(link)
+        sim_tracker_settings(sim)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    except TypeError as exc:
+        raise ConfigError(f"{source} [tracker]: {exc}") from None
 
 
 def default_config_text() -> str:
@@ -177,6 +204,8 @@ class Cell:
     front_end: ModbusFrontEnd
     modbus: PlcModbusServer
     components: list[Component] = field(default_factory=list)
+    #: The tracker link (TrackerLink) when the configuration has one.
+    tracker: Any = None
     _started: list[Component] = field(default_factory=list)
 
     async def start(self) -> None:
@@ -221,15 +250,116 @@ def build_cell(config: CellConfig, clock: Clock | None = None) -> Cell:
 
 
 def _tracker_components(config: CellConfig, cell: Cell) -> list[Component]:
-    """The tracker (simulated twin + client), actions 1-4 and the link blocker."""
+    """The tracker link (and its simulated twin), actions 1-4 and the link blocker."""
     if config.tracker.kind == "none":
         return []
-    # kind == "simulated": the tracker link (gateway.tracker) is integrated from the tracker branch.
-    try:
-        import gateway.tracker.client  # noqa: F401
-    except ImportError:
-        raise ConfigError(
-            f"{config.source} [tracker]: kind 'simulated' needs the tracker link (gateway.tracker), which this "
-            "build does not contain; set [tracker] kind = \"none\" to run the PLC link alone"
-        ) from None
-    raise ConfigError("tracker wiring not integrated yet")  # replaced when the tracker branch lands
+    from gateway.plc.tracker_actions import tracker_actions
+    from gateway.plc.tracker_watch import TrackerLinkWatch
+    from gateway.tracker.errors import TrackerCommandError
+
+    link = TrackerLink(config.tracker, cell.clock, simulate=config.tracker.kind == "simulated")
+    cell.tracker = link
+    for action in tracker_actions(link, TrackerCommandError):
+        cell.registry.register(action)
+    return [link, TrackerLinkWatch(link, cell.handshake, cell.clock)]
+
+
+class TrackerLink:
+    """The gateway's tracker client on Zenoh, with the simulated AT960 embedded when asked.
+
+    It is the tracker API the PLC actions use (online, go_to, stationary, set_target, shutdown,
+    abort), delegating to `gateway.tracker.client.TrackerClient` once started.
+    """
+
+    def __init__(self, config: TrackerConfig, clock: Clock, simulate: bool) -> None:
+        from gateway.tracker.config import TrackerLinkConfig
+
+        self.config = config
+        self.link_config = TrackerLinkConfig.from_mapping(config.link)
+        self.clock = clock
+        self.simulate = simulate
+        self.client: Any = None
+        self.sim: Any = None
+        self._sessions: list[Any] = []
+
+    async def start(self) -> None:
+        """Open the Zenoh sessions, start the simulated tracker (if embedded) and the client."""
+        from gateway.tracker.client import TrackerClient, master_transport
+        from gateway.zenoh_session import ZenohEndpoints, open_session
+
+        endpoint = self.config.endpoint
+        try:
+            if self.simulate:
+                self.sim = self._build_sim(open_session(ZenohEndpoints(listen=(endpoint,))))
+                self.sim.start()
+            session = open_session(ZenohEndpoints(connect=(endpoint,)))
+            self._sessions.append(session)
+            self.client = TrackerClient(master_transport(session, self.link_config), self.clock, self.link_config)
+            self.client.start()
+        except BaseException:
+            await self.stop()
+            raise
+
+    def _build_sim(self, session: Any) -> Any:
+        from gateway.cli.sim import sim_tracker_settings
+        from protocol.profile import DEFAULT_PROFILE, load_profile
+        from protocol.transforms import from_kuka
+        from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
+        from sim_devices.tracker.zenoh_link import sim_tracker_transport
+
+        self._sessions.append(session)
+        s = sim_tracker_settings(self.config.sim)
+        cfg = self.link_config
+        profile = load_profile(cfg.profile_path) if cfg.profile_path else DEFAULT_PROFILE
+        try:
+            target = FixedTarget(from_kuka(*s["target_position_mm"], *s["target_abc_deg"]))
+            noise = NoiseModel(seed=s["seed"]) if s["noise"] else NoiseModel.off()
+            return SimTracker(sim_tracker_transport(session, cfg.key_prefix, cfg.tracker_id), self.clock, target,
+                              profile=profile, rate_hz=float(s["rate_hz"]), noise=noise,
+                              max_wall_rate_hz=s["max_wall_rate_hz"], initial_job_id=int(s["initial_job_id"]))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"[sim.tracker]: {exc}") from None
+
+    async def stop(self) -> None:
+        """Stop the client and the simulated tracker, close the sessions."""
+        if self.client is not None:
+            await self.client.stop()
+            self.client = None
+        if self.sim is not None:
+            await self.sim.stop()
+            self.sim = None
+        while self._sessions:
+            self._sessions.pop().close()
+
+    @property
+    def online(self) -> bool:
+        """True while tracker frames arrive."""
+        return self.client is not None and self.client.online
+
+    def _started(self) -> Any:
+        if self.client is None:
+            from gateway.tracker.errors import FailureReason, TrackerCommandError
+
+            raise TrackerCommandError("-", FailureReason.LINK_OFFLINE, "offline", detail="tracker link not started")
+        return self.client
+
+    async def go_to(self, hz_rad: float, v_rad: float, distance_m: float, find_target: bool) -> None:
+        """Laser go-to position."""
+        await self._started().go_to(hz_rad, v_rad, distance_m, find_target)
+
+    async def stationary(self, mode: int) -> Any:
+        """Stationary measurement (a TrackerMeasurement)."""
+        return await self._started().stationary(mode)
+
+    async def set_target(self, target_id: int) -> None:
+        """Preselect a target."""
+        await self._started().set_target(target_id)
+
+    async def shutdown(self) -> None:
+        """Shut the tracker down."""
+        await self._started().shutdown()
+
+    async def abort(self) -> None:
+        """Abort the running command."""
+        if self.client is not None:
+            await self.client.abort()
