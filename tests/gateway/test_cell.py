@@ -17,6 +17,8 @@ def test_built_in_config_is_the_documented_default():
     assert (config.plc.host, config.plc.port, config.plc.unit_id) == ("127.0.0.1", 5020, 1)
     assert config.plc.word_order is WordOrder.ABCD and config.time_scale == 1.0
     assert config.tracker.kind == "simulated" and not config.plc.rtu.enabled
+    assert config.tracker.endpoint == "tcp/127.0.0.1:7447" and config.tracker.link["key_prefix"] == "cell"
+    assert config.tracker.sim["target_position_mm"] == [1500.0, 1800.0, 700.0]
     assert "port = 5020" in default_config_text()
 
 
@@ -31,6 +33,10 @@ def test_built_in_config_is_the_documented_default():
     ("[plc.rtu]\nparity = 'X'", "parity must be"),
     ("plc = 3", "[plc] must be a table"),
     ("[plc\n", "not valid TOML"),
+    ("[tracker]\nendpoint = '7447'", "endpoint must look like"),
+    ("[tracker]\nkey_prefix = 'a b'", "key prefix"),
+    ("[tracker]\nofline_timeout_s = 1.0", "unknown tracker link setting"),
+    ("[sim.tracker]\nrate = 250", "unknown [sim.tracker] setting"),
 ])
 def test_bad_configs_say_what_to_fix(text, message):
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):

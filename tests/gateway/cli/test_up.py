@@ -50,3 +50,38 @@ async def test_up_with_a_bad_config_exits_with_a_one_line_error(tmp_path):
     assert proc.returncode == 2
     assert err.decode().strip().splitlines() == [
         f"gateway: error: {cfg} [plc]: word_order must be one of ABCD, CDAB, BADC, DCBA, got 'XYZW'"]
+
+
+async def test_up_with_the_simulated_tracker_serves_a_stationary_measurement(tmp_path):
+    from gateway.clock import ScaledClock
+    from sim_devices.line_plc import SimLinePlc
+
+    cfg = tmp_path / "cell.toml"
+    cfg.write_text(f"""
+[tracker]
+kind = "simulated"
+endpoint = "tcp/127.0.0.1:{free_tcp_port()}"
+offline_timeout_s = 5.0
+[sim.tracker]
+noise = false
+max_wall_rate_hz = 500.0
+target_position_mm = [1500.0, 1800.0, 700.0]
+""")
+    port = free_tcp_port()
+    proc = await _start("--config", str(cfg), "--modbus-port", str(port), "--time-scale", "20")
+    try:
+        line = (await asyncio.wait_for(proc.stdout.readline(), 20)).decode()
+        assert "tracker simulated" in line
+        plc = SimLinePlc(port=port, clock=ScaledClock(20.0))
+        plc.ready_timeout_s = 60.0
+        await plc.connect()
+        out = await plc.run_action(2, {"StationaryMode": 0}, ("measurement",))
+        plc.close()
+        assert out.done and (out.results["x64"], out.results["y64"], out.results["z64"]) == pytest.approx(
+            (1500.0, 1800.0, 700.0), abs=1e-9)
+        proc.send_signal(signal.SIGINT)
+        assert await asyncio.wait_for(proc.wait(), 20) == 0
+    finally:
+        if proc.returncode is None:
+            proc.kill()
+            await proc.wait()
