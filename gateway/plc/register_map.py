@@ -405,6 +405,16 @@ def as_markdown(word_order: WordOrder = DEFAULT_WORD_ORDER) -> str:
         "out of range or not finite is found when the request latches it and gives ErrorID 102. "
         "Coil and discrete reads are word-granular: bits after the last defined bit of its 16-bit word read 0.",
         "",
+        "Handshake in brief (details in docs/plc-interface.md, PLC code in plc_programs/iec61131/):",
+        "",
+        "1. wait until `RobotReady` = 1 (`CellStatus` says why it is 0);",
+        "2. write the action's arguments (holding 10..19, one FC 16) and `PlcAction` (holding 0);",
+        "3. write `PlcActionRequest` = 1, then 0 (a pulse; the rising edge latches action and arguments, and "
+        "`Busy` = 1 is readable as soon as the first write is answered);",
+        "4. wait until `Done` or `Error` (Busy, Done, Error are exclusive); on Error read `ErrorID`;",
+        "5. read the results; Done/Error/ErrorID and the results stay until the next request. A request while "
+        "Busy is refused (`LastRefusal` = 103) and does not disturb the running action.",
+        "",
     ]
     for table, title in ((C, "Coils"), (D, "Discrete inputs"), (H, "Holding registers"), (IN, "Input registers")):
         lines += [f"## {title} (`{table}`)", ""]

@@ -1,8 +1,9 @@
 """Test helpers for the PLC link: a running cell on a free port, small test-only actions, a test tracker.
 
-The test tracker (`BenchTracker`) implements the tracker API the actions are written against
-(gateway.plc.tracker_actions.TrackerApi); it stands in until the real tracker link and its
-simulated AT960 are integrated, and it tests the PLC actions, not the tracker.
+The bench tracker (`BenchTracker`) implements the tracker API the actions are written against
+(gateway.plc.tracker_actions.TrackerApi) with exact values and injectable failures, to test the
+PLC side's mapping precisely; the end-to-end runs against the real tracker client and the
+simulated AT960 over Zenoh are in test_actions_sim_tracker.py.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Actions 1-4 over the wire, driven by the simulated line PLC, against the bench tracker.
 
-The bench tracker implements the tracker API (TrackerApi); end-to-end runs against the real
-tracker link and simulated AT960 come with their integration.
+The bench tracker implements the tracker API (TrackerApi) with exact values and injectable
+failures; end-to-end runs against the simulated AT960 are in test_actions_sim_tracker.py.
 """
 
 from __future__ import annotations
