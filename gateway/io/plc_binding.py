@@ -25,7 +25,9 @@ class BlockerSink(Protocol):
         """Raise or clear a named RobotReady blocker."""
 
 
-def bind_supervisor_to_handshake(supervisor: AutomationInterfaceSupervisor, handshake: BlockerSink) -> Callable[[], None]:
+def bind_supervisor_to_handshake(
+    supervisor: AutomationInterfaceSupervisor, handshake: BlockerSink
+) -> Callable[[], None]:
     """Mirror the supervisor's readiness into the handshake's blockers now and on every change."""
 
     def update(_ready: bool | None = None) -> None:
