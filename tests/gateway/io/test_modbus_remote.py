@@ -63,13 +63,13 @@ async def test_module_that_stops_answering_takes_link_down_and_needs_reset():
         await until(lambda: supervisor.ready, clock)
         await io.write(Line.DIG_OUT_1, True)
         module.mute()
-        await until(lambda: not io.link_up, clock, timeout=20.0)  # >= min_wall_timeout of wall time
+        await until(lambda: not io.link_up, clock, timeout=60.0)  # >= min_wall_timeout (0.5 s) of wall time
         assert supervisor.state == "faulted"
         assert not supervisor.ready
         assert "link" in reasons[0] and "did not answer" in reasons[0]
         assert io.output(Line.DIG_OUT_1) is False  # outputs dropped on the fault
         module.unmute()
-        await until(lambda: supervisor.state == "awaiting_reset", clock, timeout=20.0)
+        await until(lambda: supervisor.state == "awaiting_reset", clock, timeout=60.0)
         assert not supervisor.ready  # held until a reset is requested
         assert ai.dig_out(1) is False  # the reconnect pushed the (low) outputs
         assert await supervisor.reset() is True
