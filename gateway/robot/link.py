@@ -210,6 +210,10 @@ class RobotLink:
             await self._guarded(self.io.wait_for_level(POSITION_REACHED, False, None), self.handshake_timeout,
                                 "position reached (DIG IN 2) did not fall after confirmed go dropped")
             await self.released()
+        except asyncio.CancelledError:
+            # the caller (e.g. an aborted cycle) gave up: still drop confirmed go before leaving
+            await self._abort("move cancelled by its caller")
+            raise
         except (RobotLinkError, IOLinkError, IOTimeout) as exc:
             await self._abort(str(exc))
             if isinstance(exc, RobotLinkError):

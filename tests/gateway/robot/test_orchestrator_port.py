@@ -96,6 +96,7 @@ async def test_watchdog_loss_aborts_the_running_cycle_with_the_reason(tmp_path):
             assert orch.state == "aborted"
             assert len(store.points(run_id)) < 3
             assert any("WATCHDOG" in e["message"] for e in store.events(run_id))
-            assert not cell.sim.interface.dig_out(1)
+            await until(lambda: not cell.sim.interface.dig_out(1), cell.clock)  # confirmed go dropped
+            assert any("cancelled" in reason or "WATCHDOG" in reason for _, reason in cell.gateway.link.aborts)
 
         await _with_tracker(cell, tmp_path, body)
