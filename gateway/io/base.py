@@ -121,17 +121,30 @@ class DigitalIO(ABC):
         """Set one output line."""
         await self.write_many({line: level})
 
-    async def write_many(self, levels: dict[Line, bool]) -> None:
-        """Set several output lines in one write."""
+    def stage(self, levels: dict[Line, bool]) -> None:
+        """Set output levels in the local image now (sent by the next write or `flush`)."""
         for line in levels:
             if line not in self._outputs:
                 raise ValueError(f"{line} is not an output line; outputs are {[str(x) for x in OUTPUT_LINES]}")
         self._outputs.update({line: bool(v) for line, v in levels.items()})
+
+    async def flush(self) -> None:
+        """Send the local output image to the module."""
         await self._write_image(pack_outputs(self._outputs))
+
+    async def write_many(self, levels: dict[Line, bool]) -> None:
+        """Set several output lines in one write."""
+        self.stage(levels)
+        await self.flush()
+
+    def stage_outputs_low(self) -> None:
+        """DIG OUT 1-3 low in the local image at once (a fault must not wait for the bus)."""
+        self.stage({Line.DIG_OUT_1: False, Line.DIG_OUT_2: False, Line.DIG_OUT_3: False})
 
     async def all_outputs_low(self) -> None:
         """Drive DIG OUT 1-3 low (the heartbeat keeps its level)."""
-        await self.write_many({Line.DIG_OUT_1: False, Line.DIG_OUT_2: False, Line.DIG_OUT_3: False})
+        self.stage_outputs_low()
+        await self.flush()
 
     def output(self, line: Line) -> bool:
         """Last level written to an output line."""

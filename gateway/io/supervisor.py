@@ -202,6 +202,7 @@ class AutomationInterfaceSupervisor:
             return  # one condition at a time; the first reason is the one recorded
         self.faults.append(FaultRecord(reason, cell_time))
         self._fire("fault_detected")
+        self.io.stage_outputs_low()  # the local image is low at once; the bus write follows
         task = asyncio.get_running_loop().create_task(self._outputs_low())
         self._pending.add(task)
         task.add_done_callback(self._pending.discard)

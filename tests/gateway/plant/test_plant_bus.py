@@ -24,7 +24,12 @@ def test_runs_are_published_and_status_is_queryable() -> None:
             got.set()
 
         sub = plant_session.declare_subscriber("plant/cell/c7/runs/*", on_sample)
-        assert query_json(plant_session, "plant/cell/c7/status")["state"] == "starting"
+        first = None
+        for _ in range(50):  # the queryable's declaration needs a moment to reach the other session
+            first = query_json(plant_session, "plant/cell/c7/status", timeout_s=0.2)
+            if first is not None:
+                break
+        assert first is not None and first["state"] == "starting"
         bus.set_state(state="idle", calibration_version=3)
         for _ in range(50):  # the subscription needs a moment to propagate
             bus.publish_run(41, {"kind": "inspection", "passed": False})
