@@ -191,12 +191,16 @@ class SimRobot:
         steps = max(1, math.ceil(duration / self.cycle))
         slerp = Slerp([0.0, 1.0], rotations)
         t_next = self.clock.now()
+        # A move that starts with the probe resting on a surface (HALT low after a probing touch)
+        # lifts off it; only a HALT that falls during the move is a collision.
+        resting = not self.ai.halt
         for k in range(1, steps + 1):
             lost = self._go_lost()
             if lost:
                 self.stopped_reason = lost
                 return "aborted", None
-            if not self.ai.halt and not self.ignore_halt:
+            resting = resting and not self.ai.halt
+            if not self.ai.halt and not self.ignore_halt and not resting:
                 self.stopped_reason = "HALT fell during a positioning move (collision)"
                 return "touched", self.clock.now()
             s = k / steps

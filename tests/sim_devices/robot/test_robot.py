@@ -140,3 +140,24 @@ def test_stream_codecs_agree_with_the_gateway():
     assert report.seq == 5 and report.pose_act_mes == KukaPose(1, 2, 3, 4, 5, 6) and report.touch_cell_time == 9.4
     with pytest.raises(ValueError):
         decode_target(b'{"seq": 1, "pose": [1, 2]}')
+
+
+async def test_next_move_lifts_off_after_a_touch_but_a_new_contact_is_a_collision():
+    h = await _harness()
+    try:
+        reports, contacts = [], []
+        for k, (x, y) in enumerate([(100.0, -100.0), (150.0, 60.0)]):
+            surface = h.world.to_robot(h.world.table_point(x, y))
+            start = (*(float(v) for v in surface + [0.0, 0.0, 12.5]), 180.0, 0.0, 0.0)
+            reports.append(await h.move(RobotTarget(2 * k + 1, start)))  # lifts off the previous touch
+            reports.append(await h.move(RobotTarget(2 * k + 2, start, approach=(0.0, 0.0, -1.0), probing=True)))
+            contacts.append(h.world.last_contact)
+        assert [r.status for r in reports] == ["reached", "touched", "reached", "touched"]
+        assert np.linalg.norm(contacts[1].point - contacts[0].point) > 100.0  # two real touches, not one
+        # driving into the table from above is still a collision (HALT falls during the move)
+        above = h.world.to_robot(h.world.table_point(-120.0, -60.0))
+        await h.move(RobotTarget(5, (*(float(v) for v in above + [0.0, 0.0, 20.0]), 180.0, 0.0, 0.0)))
+        crash = await h.move(RobotTarget(6, (*(float(v) for v in above - [0.0, 0.0, 5.0]), 180.0, 0.0, 0.0)))
+        assert crash.status == "touched" and "collision" in crash.message
+    finally:
+        await _close(h)
