@@ -77,12 +77,39 @@ class TrackerConfig:
 
 
 @dataclass(frozen=True)
+class RobotCellConfig:
+    """[world], [io], [robot]: the Automation Interface lines and the robot (simulated or real)."""
+
+    #: "simulated": the simulated world, Automation Interface and robot run in this process;
+    #: "external": real (or separately started) devices; "none": no robot side (PLC actions 1-4 only).
+    kind: str = "none"
+    world: str = "default"
+    seed: int = 0
+    prefix: str = "cell/robot"
+    io: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class CyclesConfig:
+    """[storage], [plant], [cycles]."""
+
+    storage_path: str = "var/gateway.sqlite3"
+    plant_prefix: str = "plant"
+    cell_id: str = "cell1"
+    retries: int = 1
+    calibration: dict[str, Any] = field(default_factory=dict)
+    tip_in_tmac_mm: tuple[float, float, float] = (0.0, 0.0, -130.0)
+
+
+@dataclass(frozen=True)
 class CellConfig:
     """The whole cell configuration."""
 
     time_scale: float = 1.0
     plc: PlcConfig = field(default_factory=PlcConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    robot: RobotCellConfig = field(default_factory=RobotCellConfig)
+    cycles: CyclesConfig = field(default_factory=CyclesConfig)
     source: str = "<built-in>"
 
 
@@ -149,12 +176,64 @@ def parse_config(text: str, source: str = "<string>") -> CellConfig:
         raise ConfigError(f"{where}: enabled but no port given")
     if rtu_cfg.parity not in ("N", "E", "O"):
         raise ConfigError(f"{where}: parity must be N, E or O, got {rtu_cfg.parity!r}")
+    robot_cfg = _robot_config(data, source)
+    cycles_cfg = _cycles_config(data, source)
+    if robot_cfg.kind != "none" and kind == "none":
+        raise ConfigError(f"{source}: a robot side needs a tracker; set [tracker] kind")
     return CellConfig(
         time_scale=time_scale,
+        robot=robot_cfg,
+        cycles=cycles_cfg,
         plc=PlcConfig(host=_typed(plc, "host", str, "127.0.0.1", f"{source} [plc]"), port=port, unit_id=unit_id,
                       word_order=word_order, rtu=rtu_cfg),
         tracker=TrackerConfig(kind=kind, endpoint=endpoint, link=link, sim=dict(sim)),
         source=source,
+    )
+
+
+ROBOT_KINDS = ("simulated", "external", "none")
+
+
+def _robot_config(data: dict[str, Any], source: str) -> RobotCellConfig:
+    from gateway.io.factory import IOConfig
+
+    robot = _section(data, "robot", source)
+    world = _section(data, "world", source)
+    io = dict(_section(data, "io", source))
+    where = f"{source} [robot]"
+    kind = _typed(robot, "kind", str, "none", where)
+    if kind not in ROBOT_KINDS:
+        raise ConfigError(f"{where}: kind must be one of {', '.join(ROBOT_KINDS)}, got {kind!r}")
+    try:
+        IOConfig.from_dict(io)
+    except (ConfigError, TypeError) as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    return RobotCellConfig(kind=kind, world=_typed(world, "name", str, "default", f"{source} [world]"),
+                           seed=_typed(world, "seed", int, 0, f"{source} [world]"),
+                           prefix=_typed(robot, "prefix", str, "cell/robot", where), io=io)
+
+
+def _cycles_config(data: dict[str, Any], source: str) -> CyclesConfig:
+    from gateway.cycles.calibration import CalibrationSettings
+
+    storage = _section(data, "storage", source)
+    plant = _section(data, "plant", source)
+    cycles = _section(data, "cycles", source)
+    calibration = dict(_section(cycles, "calibration", f"{source} [cycles]"))
+    unknown = set(calibration) - set(CalibrationSettings.__dataclass_fields__)
+    if unknown:
+        raise ConfigError(f"{source} [cycles.calibration]: unknown keys {sorted(unknown)}")
+    tip = cycles.get("tip_in_tmac_mm", [0.0, 0.0, -130.0])
+    if not (isinstance(tip, list) and len(tip) == 3 and all(isinstance(v, (int, float)) for v in tip)):
+        raise ConfigError(f"{source} [cycles]: tip_in_tmac_mm must be three numbers (mm)")
+    retries = _typed(cycles, "retries", int, 1, f"{source} [cycles]")
+    if not 0 <= retries <= 10:
+        raise ConfigError(f"{source} [cycles]: retries must be 0..10, got {retries}")
+    return CyclesConfig(
+        storage_path=_typed(storage, "path", str, "var/gateway.sqlite3", f"{source} [storage]"),
+        plant_prefix=_typed(plant, "prefix", str, "plant", f"{source} [plant]"),
+        cell_id=_typed(plant, "cell_id", str, "cell1", f"{source} [plant]"),
+        retries=retries, calibration=calibration, tip_in_tmac_mm=tuple(float(v) for v in tip),  # type: ignore[arg-type]
     )
 
 
@@ -206,6 +285,14 @@ class Cell:
     components: list[Component] = field(default_factory=list)
     #: The tracker link (TrackerLink) when the configuration has one.
     tracker: Any = None
+    #: Simulated devices (world, Automation Interface, robot) when [robot] kind = "simulated".
+    devices: Any = None
+    #: The robot side (I/O, supervisor, robot link) when the configuration has one.
+    robot: Any = None
+    #: The measurement service (calibration / inspection cycles) when there is a robot side.
+    service: Any = None
+    #: The result store.
+    store: Any = None
     _started: list[Component] = field(default_factory=list)
 
     async def start(self) -> None:
@@ -241,7 +328,16 @@ def build_cell(config: CellConfig, clock: Clock | None = None) -> Cell:
     front_end = ModbusFrontEnd(image, handshake, events, config.plc.unit_id)
     modbus = PlcModbusServer(front_end, config.plc.host, config.plc.port)
     cell = Cell(config, clock, image, events, registry, handshake, front_end, modbus)
-    cell.components += _tracker_components(config, cell)
+    sessions = None
+    if config.tracker.kind != "none":
+        from gateway.cell_components import ZenohSessions
+
+        simulated = config.tracker.kind == "simulated" or config.robot.kind == "simulated"
+        sessions = ZenohSessions(config.tracker.endpoint, simulated)
+        cell.components.append(sessions)
+    cell.components += _robot_components(config, cell, sessions)
+    cell.components += _tracker_components(config, cell, sessions)
+    cell.components += _cycle_components(config, cell, sessions)
     cell.components += [handshake, modbus]
     if config.plc.rtu.enabled:
         r = config.plc.rtu
@@ -249,7 +345,59 @@ def build_cell(config: CellConfig, clock: Clock | None = None) -> Cell:
     return cell
 
 
-def _tracker_components(config: CellConfig, cell: Cell) -> list[Component]:
+def _robot_components(config: CellConfig, cell: Cell, sessions: Any) -> list[Component]:
+    """Simulated devices (when asked) and the gateway's robot side."""
+    if config.robot.kind == "none" or sessions is None:
+        return []
+    from gateway.cell_components import RobotSideComponent, SimulatedCellDevices
+    from gateway.io.factory import IOConfig
+    from gateway.io.plc_binding import bind_supervisor_to_handshake
+
+    io_config = IOConfig.from_dict(config.robot.io)
+    out: list[Component] = []
+    if config.robot.kind == "simulated":
+        cell.devices = SimulatedCellDevices(config.robot.world, cell.clock, sessions, io_config, config.robot.prefix,
+                                            config.robot.seed)
+        out.append(cell.devices)
+    cell.robot = RobotSideComponent(io_config, cell.clock, sessions, config.robot.prefix, cell.devices)
+    cell.robot.bind(lambda supervisor: bind_supervisor_to_handshake(supervisor, cell.handshake))
+    out.append(cell.robot)
+    return out
+
+
+def _cycle_components(config: CellConfig, cell: Cell, sessions: Any) -> list[Component]:
+    """Store, plant bus, measurement service and PLC actions 10, 11 and 90."""
+    from gateway.cell_components import PlantBusComponent, StoreComponent
+
+    storage = StoreComponent(config.cycles.storage_path)
+    cell.store = storage.store
+    out: list[Component] = [storage]
+    if cell.robot is None or cell.tracker is None:
+        return out
+    import numpy as np
+
+    from gateway.cell_components import LazyRobotPort
+    from gateway.cycles.calibration import CalibrationSettings
+    from gateway.cycles.plan import shipped_plans
+    from gateway.cycles.service import MeasurementService
+    from gateway.cycles.tracker_port import ClientTrackerPort
+    from gateway.plc.cycle_actions import CalibrationAction, CellFaultResetAction, InspectionAction
+
+    cell.service = MeasurementService(
+        LazyRobotPort(cell.robot), ClientTrackerPort(cell.tracker), cell.store, cell.clock, shipped_plans(),
+        CalibrationSettings(**config.cycles.calibration), tip_in_tmac=np.array(config.cycles.tip_in_tmac_mm),
+        retries=config.cycles.retries)
+    cell.robot.on_fault(lambda reason: cell.service.abort(f"Automation Interface: {reason}"))
+    for action in (CalibrationAction(cell.service), InspectionAction(cell.service),
+                   CellFaultResetAction(cell.handshake.clear_fault, cell.robot.reset)):
+        cell.registry.register(action)
+    bus = PlantBusComponent(sessions, config.cycles.plant_prefix, config.cycles.cell_id)
+    bus.service = cell.service
+    out.append(bus)
+    return out
+
+
+def _tracker_components(config: CellConfig, cell: Cell, sessions: Any) -> list[Component]:
     """The tracker link (and its simulated twin), actions 1-4 and the link blocker."""
     if config.tracker.kind == "none":
         return []
@@ -257,7 +405,8 @@ def _tracker_components(config: CellConfig, cell: Cell) -> list[Component]:
     from gateway.plc.tracker_watch import TrackerLinkWatch
     from gateway.tracker.errors import TrackerCommandError
 
-    link = TrackerLink(config.tracker, cell.clock, simulate=config.tracker.kind == "simulated")
+    link = TrackerLink(config.tracker, cell.clock, simulate=config.tracker.kind == "simulated", sessions=sessions,
+                       target_source=cell.devices)
     cell.tracker = link
     for action in tracker_actions(link, TrackerCommandError):
         cell.registry.register(action)
@@ -271,9 +420,14 @@ class TrackerLink:
     abort), delegating to `gateway.tracker.client.TrackerClient` once started.
     """
 
-    def __init__(self, config: TrackerConfig, clock: Clock, simulate: bool) -> None:
+    def __init__(self, config: TrackerConfig, clock: Clock, simulate: bool, sessions: Any = None,
+                 target_source: Any = None) -> None:
         from gateway.tracker.config import TrackerLinkConfig
 
+        #: Shared Zenoh sessions (gateway_components.ZenohSessions); None = open our own.
+        self.sessions = sessions
+        #: What the simulated tracker sees (the simulated world); None = the fixed [sim.tracker] target.
+        self.target_source = target_source
         self.config = config
         self.link_config = TrackerLinkConfig.from_mapping(config.link)
         self.clock = clock
@@ -290,10 +444,16 @@ class TrackerLink:
         endpoint = self.config.endpoint
         try:
             if self.simulate:
-                self.sim = self._build_sim(open_session(ZenohEndpoints(listen=(endpoint,))))
+                sim_session = self.sessions.sim if self.sessions else None
+                if sim_session is None:
+                    sim_session = open_session(ZenohEndpoints(listen=(endpoint,)))
+                    self._sessions.append(sim_session)
+                self.sim = self._build_sim(sim_session)
                 self.sim.start()
-            session = open_session(ZenohEndpoints(connect=(endpoint,)))
-            self._sessions.append(session)
+            session = self.sessions.gateway if self.sessions else None
+            if session is None:
+                session = open_session(ZenohEndpoints(connect=(endpoint,)))
+                self._sessions.append(session)
             self.client = TrackerClient(master_transport(session, self.link_config), self.clock, self.link_config)
             self.client.start()
         except BaseException:
@@ -307,12 +467,11 @@ class TrackerLink:
         from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
         from sim_devices.tracker.zenoh_link import sim_tracker_transport
 
-        self._sessions.append(session)
         s = sim_tracker_settings(self.config.sim)
         cfg = self.link_config
         profile = load_profile(cfg.profile_path) if cfg.profile_path else DEFAULT_PROFILE
         try:
-            target = FixedTarget(from_kuka(*s["target_position_mm"], *s["target_abc_deg"]))
+            target = self.target_source or FixedTarget(from_kuka(*s["target_position_mm"], *s["target_abc_deg"]))
             noise = NoiseModel(seed=s["seed"]) if s["noise"] else NoiseModel.off()
             return SimTracker(sim_tracker_transport(session, cfg.key_prefix, cfg.tracker_id), self.clock, target,
                               profile=profile, rate_hz=float(s["rate_hz"]), noise=noise,
@@ -347,9 +506,13 @@ class TrackerLink:
         """Laser go-to position."""
         await self._started().go_to(hz_rad, v_rad, distance_m, find_target)
 
-    async def stationary(self, mode: int) -> Any:
+    async def stationary(self, mode: int | str) -> Any:
         """Stationary measurement (a TrackerMeasurement)."""
         return await self._started().stationary(mode)
+
+    async def next_valid(self, timeout: float) -> Any:
+        """The next valid cyclic sample (the sample at a probe touch)."""
+        return await self._started().next_valid(timeout)
 
     async def set_target(self, target_id: int) -> None:
         """Preselect a target."""

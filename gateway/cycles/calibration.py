@@ -45,8 +45,10 @@ class CalibrationSettings:
     #: Probe-down orientation (A, B, C) and the spread of each angle around it (deg).
     orientation: tuple[float, float, float] = (180.0, 0.0, 0.0)
     orientation_spread: tuple[float, float, float] = (35.0, 20.0, 20.0)
-    #: Stationary mode of the registration measurements.
+    #: Stationary mode of the registration measurements (the robot's repeatability dominates there).
     measurement: str = "fast"
+    #: Stationary mode of the table touches (they fix T_tracker_dkp: the tracker's noise dominates).
+    touch_measurement: str = "precise"
     #: Nominal table pose in the robot frame (from the cell layout), for planning the touches.
     T_robot_table_nominal: Pose = (900.0, 0.0, 800.0, 0.0, 0.0, 0.0)
     table_points_radius: float = 230.0
@@ -109,7 +111,7 @@ def calibration_features(settings: CalibrationSettings) -> list[FeatureSteps]:
         targets = feature_targets(plan, feature, T_robot_table)
         steps.append(FeatureSteps(feature.name, feature.type, [
             PointStep(t.feature, t.seq, t.start_pose, t.approach_robot, True, t.ring, t.via_poses) for t in targets
-        ]))
+        ], settings.touch_measurement))
     return steps
 
 
@@ -137,7 +139,8 @@ def evaluate_calibration(records: dict[str, list[PointRecord]], settings: Calibr
     robot_poses = [from_kuka(*r.move.measured_tcp) for r in reg if r.move.measured_tcp is not None]
     tracker_poses = [r.sample.T_tracker_tmac for r in reg]
     registration = register_robot_tracker(robot_poses, tracker_poses, method="handeye")
-    tips = {name: np.array([r.tip_tracker for r in records[name]]) for name in ("table_plane", "c1", "c2")}
+    R = registration.T_tracker_robot
+    tips = {name: np.array([r.tip_at_touch(R) for r in records[name]]) for name in ("table_plane", "c1", "c2")}
     up = registration.T_tracker_robot[:3, 2]  # the robot base's z is vertical: the side the probe comes from
     pac = plane_axis_centre(tips["table_plane"], tips["c1"], tips["c2"], settings.dkp_offset_mm, up=up,
                             tip_radius_mm=settings.tip_radius_mm, circle_side="inside")

@@ -77,6 +77,15 @@ class MoveOutcome:
     touched: bool
     measured_tcp: tuple[float, float, float, float, float, float] | None
     detail: str = ""
+    #: TCP pose the robot latched at the HALT edge; the probe's overtravel is measured_tcp - touch_tcp.
+    touch_tcp: tuple[float, float, float, float, float, float] | None = None
+
+    @property
+    def overtravel_robot(self) -> NDArray[np.float64]:
+        """TCP motion after the touch (robot frame, mm); zero when nothing was latched."""
+        if self.touch_tcp is None or self.measured_tcp is None:
+            return np.zeros(3)
+        return np.asarray(self.measured_tcp[:3], dtype=np.float64) - np.asarray(self.touch_tcp[:3], dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -124,6 +133,8 @@ class FeatureSteps:
     name: str
     type: str
     steps: Sequence[PointStep]
+    #: Tracker measurement of this feature's points; None = the orchestrator's default.
+    measurement: str | None = None
 
 
 @dataclass
@@ -136,6 +147,15 @@ class PointRecord:
     move: MoveOutcome
     tip_tracker: NDArray[np.float64]
 
+    def tip_at_touch(self, R_tracker_robot: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Ball centre at the instant of the touch: the measured (resting) centre minus the overtravel.
+
+        The robot stops within one cycle after HALT falls, so the resting ball sits up to one probing
+        step (0.05 mm) past the contact; the robot latches its TCP at the HALT edge and the difference,
+        rotated into the tracker frame, is taken off.
+        """
+        return self.tip_tracker - np.asarray(R_tracker_robot)[:3, :3] @ self.move.overtravel_robot
+
 
 @dataclass
 class CycleProgress:
@@ -146,6 +166,7 @@ class CycleProgress:
     feature_index: int = 0
     feature: str = ""
     state: str = "idle"
+    run_id: int = 0
 
 
 Evaluator = Callable[[FeatureSteps, list[PointRecord]], Awaitable[None] | None]
@@ -172,6 +193,7 @@ class CycleOrchestrator:
 
     def __post_init__(self) -> None:
         self.state = "idle"
+        self.progress.run_id = self.run_id
         self.machine = Machine(model=self, auto_transitions=False, after_state_change="_state_changed",
                                **CYCLE_TABLE.machine_kwargs())
         self._attempts_left = 0
@@ -210,7 +232,7 @@ class CycleOrchestrator:
                 for k, step in enumerate(feature.steps):
                     if k:
                         self.next_point()
-                    records.append(await self._point(step))
+                    records.append(await self._point(step, feature.measurement or self.measurement))
                     self.progress.point += 1
                 self.feature_done()
                 outcome = evaluate(feature, records)
@@ -236,11 +258,11 @@ class CycleOrchestrator:
         """Fire the table's `abort` trigger (named apart from the public `abort(reason)`)."""
         self.machine.events["abort"].trigger(self)
 
-    async def _point(self, step: PointStep) -> PointRecord:
+    async def _point(self, step: PointStep, measurement: str) -> PointRecord:
         self._attempts_left = self.retries
         attempt = 1
         while True:
-            failure = await self._try_point(step, attempt)
+            failure = await self._try_point(step, attempt, measurement)
             if isinstance(failure, PointRecord):
                 return failure
             self.store.record_event("cycle", "point_failed", f"{step.feature} point {step.seq}: {failure}",
@@ -252,7 +274,7 @@ class CycleOrchestrator:
             self.give_up()
             raise CycleAborted(f"{step.feature} point {step.seq} failed after {attempt} attempt(s): {failure}")
 
-    async def _try_point(self, step: PointStep, attempt: int) -> PointRecord | str:
+    async def _try_point(self, step: PointStep, attempt: int, measurement: str) -> PointRecord | str:
         try:
             for via in step.via:
                 passed = await self.robot.move(via, None, False)
@@ -272,7 +294,7 @@ class CycleOrchestrator:
             return f"position not reached ({move.detail})"
         self.touched()
         try:
-            sample = await self.tracker.measure(self.measurement)
+            sample = await self.tracker.measure(measurement)
         except GatewayError as exc:
             self.tracker_failed()
             return f"tracker: {exc}"
@@ -285,6 +307,7 @@ class CycleOrchestrator:
         self.store.record_point(
             self.run_id, step.feature, step.seq, tip_tracker=tip, tmac_tracker=T, robot_tcp=move.measured_tcp,
             robot_target=step.pose, tracker_status=sample.status, touched=move.touched, raw_frame=sample.raw_frame,
-            attempt=attempt, extra={"ring": step.ring, "cell_time": sample.cell_time},
+            attempt=attempt, extra={"ring": step.ring, "cell_time": sample.cell_time, "touch_tcp": move.touch_tcp,
+                                    "overtravel_robot_mm": move.overtravel_robot},
         )  # committed before the next move
         return PointRecord(step, attempt, sample, move, tip)

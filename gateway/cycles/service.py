@@ -159,7 +159,7 @@ class MeasurementService:
 
         def evaluate(feature_steps: FeatureSteps, records: list[PointRecord]) -> None:
             feature = plan.feature(feature_steps.name)
-            tips = apply(T_part_tracker, np.array([r.tip_tracker for r in records]))
+            tips = apply(T_part_tracker, np.array([r.tip_at_touch(T["T_tracker_robot"]) for r in records]))
             approach = rotate(T_part_tracker @ T["T_tracker_robot"], np.array([r.step.approach for r in records]))
             rings = np.array([r.step.ring for r in records])
             ev = evaluate_feature(plan, feature, tips, approach, rings if feature.type == "cylinder" else None,

@@ -298,6 +298,10 @@ class ErrorID(enum.IntEnum):
     TRACKER_OFFLINE = 200
     TRACKER_COMMAND_FAILED = 201
     MEASUREMENT_INVALID = 202
+    CYCLE_ABORTED = 300
+    NO_CALIBRATION = 301
+    UNKNOWN_PLAN = 302
+    CYCLE_FAILED = 303
 
 
 #: ErrorID -> (meaning, what the PLC programmer / operator does).
@@ -324,6 +328,14 @@ ERROR_TEXT: dict[ErrorID, tuple[str, str]] = {
                                      "TrackerErrorCode", "check the arguments and the tracker"),
     ErrorID.MEASUREMENT_INVALID: ("the measurement is not valid (beam lost or bad quaternion); Meas* hold "
                                   "it with MeasValid 0", "check the line of sight, repeat"),
+    ErrorID.CYCLE_ABORTED: ("the measurement cycle aborted (WATCHDOG or I/O link lost, no touch, tracker error); "
+                            "RunId names the run, its reason is stored with it", "see `gateway runs show RunId`, "
+                            "remove the cause, reset if RobotReady stays 0, repeat"),
+    ErrorID.NO_CALIBRATION: ("no workspace calibration is stored; nothing ran", "run action 10 first"),
+    ErrorID.UNKNOWN_PLAN: ("PlanNumber names no inspection plan of this gateway; nothing ran",
+                           "write a plan number from docs/measurement-cycles.md"),
+    ErrorID.CYCLE_FAILED: ("the cycle measured its points but could not evaluate them (e.g. degenerate geometry)",
+                           "see `gateway runs show RunId`"),
 }
 
 

@@ -73,6 +73,7 @@ class MoveResult:
     measured_tcp: KukaPose  #: the robot's $POS_ACT_MES at the stationary point
     cell_time: float  #: cell time of the robot's report
     halt_edge_cell_time: float | None = None  #: when the gateway saw HALT fall (later by the I/O latency)
+    touch_tcp: KukaPose | None = None  #: TCP pose latched at the HALT edge (robot's fast measurement)
 
 
 class RobotLink:
@@ -225,7 +226,8 @@ class RobotLink:
         touched = report.status == "touched"
         return MoveResult(seq, report.status, True, touched, report.touch_cell_time if touched else None,
                           report.pose_act_mes, report.cell_time,
-                          halts[0].cell_time if (touched and halts) else None)
+                          halts[0].cell_time if (touched and halts) else None,
+                          report.pose_at_touch if touched else None)
 
     async def _guarded(self, awaitable, timeout: float, what: str):
         """Await `awaitable` unless a supervisor fault or the cell-time timeout comes first."""

@@ -27,4 +27,5 @@ class RobotLinkPort:
         result = await self.link.move_to(KukaPose(*pose), approach_t, probing)
         self.results.append(result)
         detail = "probing timed out after 4 s without HALT" if result.status == "probe_timeout" else result.status
-        return MoveOutcome(result.reached, result.touched, result.measured_tcp.as_tuple(), detail)
+        touch = None if result.touch_tcp is None else result.touch_tcp.as_tuple()
+        return MoveOutcome(result.reached, result.touched, result.measured_tcp.as_tuple(), detail, touch)

@@ -1,7 +1,7 @@
 """The gateway's codec of the robot pose stream (see sim_devices/robot/stream.py for the keys).
 
 Targets go out as JSON {"seq", "pose", "approach", "probing"}; reports come back as JSON
-{"seq", "status", "pose_act_mes", "cell_time", "touch_cell_time", "message"}.
+{"seq", "status", "pose_act_mes", "cell_time", "touch_cell_time", "message", "pose_at_touch"}.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ class RobotReport:
     cell_time: float
     touch_cell_time: float | None
     message: str
+    #: TCP pose latched at the HALT edge (fast measurement), None without a touch.
+    pose_at_touch: KukaPose | None = None
 
 
 def encode_target(seq: int, pose: KukaPose, approach: tuple[float, float, float] | None, probing: bool) -> bytes:
@@ -47,9 +49,14 @@ def decode_report(payload: bytes) -> RobotReport:
         pose = [float(v) for v in doc["pose_act_mes"]]
         status = str(doc["status"])
         touch = doc.get("touch_cell_time")
+        latched = doc.get("pose_at_touch")
+        latched_pose = None if latched is None else [float(v) for v in latched]
+        if latched_pose is not None and (len(latched_pose) != 6 or not all(math.isfinite(v) for v in latched_pose)):
+            raise RobotWireError(f"malformed robot report: pose_at_touch {latched}")
         report = RobotReport(
             int(doc["seq"]), status, KukaPose(*pose), float(doc["cell_time"]),
             None if touch is None else float(touch), str(doc.get("message", "")),
+            None if latched_pose is None else KukaPose(*latched_pose),
         )
     except (ValueError, KeyError, TypeError) as exc:
         raise RobotWireError(f"malformed robot report: {exc}") from None

@@ -24,7 +24,7 @@ import asyncio
 import contextlib
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,6 +58,8 @@ class MoveReport:
     cell_time: float
     touch_cell_time: float | None = None
     message: str = ""
+    #: TCP pose latched at the HALT edge (fast measurement input), None without a touch.
+    pose_at_touch: tuple[float, float, float, float, float, float] | None = None
 
 
 class SimRobot:
@@ -91,6 +93,7 @@ class SimRobot:
         self.stopped_reason = ""
         #: Fault injection: HALT is ignored by the probing move (a probe that never touches).
         self.ignore_halt = False
+        self._touch_pose: tuple[float, float, float, float, float, float] | None = None
 
     # -- lifecycle -----------------------------------------------------------------------------
     async def start(self) -> None:
@@ -180,7 +183,10 @@ class SimRobot:
         if status != "reached" or not target.probing:
             return self._report(target, status, touch, self.stopped_reason)
         status, touch = await self._probe(np.asarray(target.approach, dtype=np.float64))
-        return self._report(target, status, touch, self.stopped_reason)
+        report = self._report(target, status, touch, self.stopped_reason)
+        if status == "touched" and self._touch_pose is not None:
+            report = replace(report, pose_at_touch=self._touch_pose)
+        return report
 
     async def _lin(self, T_goal: Transform) -> tuple[str, float | None]:
         T_start = self.T_robot_tip.copy()
@@ -226,10 +232,19 @@ class SimRobot:
         # The RSI timer counts interpolation cycles, so a late cycle does not shorten the 4 s.
         max_cycles = round(self.probe_timeout / self.cycle)
         cycles = 0
+        self._touch_pose = None
+        before_step = self.T_robot_tip.copy()
         while True:
             # HALT and the 4 s timer are ORed, as in the source's RSI object.
             if not self.ai.halt and not self.ignore_halt:
                 self.stopped_reason = ""
+                # The HALT edge latches the commanded TCP where the touch happened within the
+                # last step (KUKA fast measurement: $POS_INT at the input edge).
+                contact = self.world.last_contact
+                fraction = contact.fraction if contact is not None else 1.0
+                T_touch = before_step.copy()
+                T_touch[:3, 3] = before_step[:3, 3] + fraction * (self.T_robot_tip[:3, 3] - before_step[:3, 3])
+                self._touch_pose = to_kuka(T_touch)
                 return "touched", self.ai.halt_log[-1][0] if self.ai.halt_log else self.clock.now()
             if cycles >= max_cycles:
                 self.stopped_reason = f"probing timed out after {self.probe_timeout:g} s without HALT"
@@ -238,6 +253,7 @@ class SimRobot:
             if lost:
                 self.stopped_reason = lost
                 return "aborted", None
+            before_step = self.T_robot_tip.copy()
             self.T_robot_tip = self.T_robot_tip.copy()
             self.T_robot_tip[:3, 3] += step
             self._update_world()

@@ -2,7 +2,8 @@
 
     <prefix>/target  gateway -> robot  {"seq", "pose": [x,y,z,a,b,c], "approach": [dx,dy,dz] | null, "probing"}
     <prefix>/state   robot -> gateway  {"seq", "status", "pose_act_mes": [x,y,z,a,b,c], "cell_time",
-                                        "touch_cell_time": float | null, "message"}
+                                        "touch_cell_time": float | null, "message",
+                                        "pose_at_touch": [x,y,z,a,b,c] | null}
 
 JSON, one sample per message, published with CongestionControl.BLOCK (a report must not drop).
 The gateway's codec is gateway/robot/wire.py; tests check the two agree.

@@ -15,7 +15,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +37,8 @@ class Contact:
     normal: Vector  #: outward surface normal at the contact point
     tip_centre: Vector  #: ball centre at first contact (= point + radius * normal)
     cell_time: float  #: cell time of the robot cycle that produced the touch
+    #: Where along that cycle's step the touch happened (0 = start, 1 = end of the step).
+    fraction: float = 1.0
 
 
 ContactListener = Callable[[bool, float], None]
@@ -62,6 +64,7 @@ class World:
         self.solids: list[tuple[Solid, NDArray[np.float64]]] = []
         for solid in table_solids(config):
             self.solids.append((solid, compose(self.T_tracker_table, solid.T_parent_local)))
+        self._table_solid_count = len(self.solids)
         for solid in part_solids(config):
             self.solids.append((solid, compose(self.T_tracker_part, solid.T_parent_local)))
         self._history_t: list[float] = []
@@ -72,6 +75,14 @@ class World:
         self.contacts: list[Contact] = []
         #: Fault injection: the tracker's beam is blocked (tmac_pose returns None).
         self.beam_blocked = False
+
+    def replace_part(self, config: WorldConfig) -> None:
+        """Put the part of another world configuration on the table (the line delivers the next part)."""
+        self.config = replace(self.config, part=config.part, T_table_part=config.T_table_part)
+        self.T_tracker_part = compose(self.T_tracker_table, config.T_table_part)
+        del self.solids[self._table_solid_count:]
+        for solid in part_solids(config):
+            self.solids.append((solid, compose(self.T_tracker_part, solid.T_parent_local)))
 
     # -- geometry ------------------------------------------------------------------------------
     def signed_distance(self, p_tracker: Vector) -> tuple[float, str]:
@@ -135,6 +146,7 @@ class World:
 
     def _locate_contact(self, previous: Vector | None, centre: Vector, name: str, cell_time: float) -> Contact:
         touch = centre
+        fraction = 1.0
         if previous is not None and self.ball_clearance(previous)[0] > 0:
             lo, hi = previous, centre  # clearance > 0 at lo, <= 0 at hi
             for _ in range(self.bisection_steps):
@@ -144,9 +156,11 @@ class World:
                 else:
                     hi = mid
             touch = (lo + hi) / 2
+            step = float(np.linalg.norm(centre - previous))
+            fraction = float(np.linalg.norm(touch - previous)) / step if step > 0 else 1.0
         normal = self.normal_at(touch)
         surface_name = self.signed_distance(touch)[1] or name
-        return Contact(surface_name, touch - self.tip_radius * normal, normal, touch, cell_time)
+        return Contact(surface_name, touch - self.tip_radius * normal, normal, touch, cell_time, fraction)
 
     def _record(self, cell_time: float, T_tracker_tmac: NDArray[np.float64]) -> None:
         self._history_t.append(cell_time)

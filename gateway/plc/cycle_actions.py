@@ -1,0 +1,111 @@
+"""PLC actions 10 (workspace calibration), 11 (part inspection) and the cell's fault reset (90).
+
+They run the measurement service's cycles and put the outcome into the result registers:
+RunId, ResultVerdict (1 pass / done, 2 fail) and the key values. An aborted cycle ends the action
+with ErrorID CYCLE_ABORTED (the reason is stored with the run); progress (point k of n, feature
+index, run id) is written while the cycle runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Awaitable, Callable
+
+from gateway.cycles.orchestrator import CycleProgress
+from gateway.cycles.service import CycleOutcome, MeasurementService, NoCalibrationError
+from gateway.errors import GatewayError
+from gateway.plc.actions import ActionFailed, ActionResult, LatchedArguments, ProgressReporter
+from gateway.plc.register_map import ActionNumber, ErrorID
+
+VERDICT_PASS = 1
+VERDICT_FAIL = 2
+
+
+def _progress(progress: ProgressReporter) -> Callable[[CycleProgress], None]:
+    def report(p: CycleProgress) -> None:
+        progress.report(point=p.point, points=p.points, feature=p.feature_index, run_id=p.run_id)
+    return report
+
+
+def _failed(outcome: CycleOutcome) -> ActionFailed:
+    error = ErrorID.CYCLE_ABORTED if outcome.status == "aborted" else ErrorID.CYCLE_FAILED
+    return ActionFailed(error, f"{outcome.kind} run {outcome.run_id} {outcome.status}: {outcome.reason}",
+                        {"RunId": outcome.run_id})
+
+
+class CalibrationAction:
+    """Action 10: workspace calibration (registration + Plane-Axis-Centre), stored as a new version."""
+
+    number = ActionNumber.WORKSPACE_CALIBRATION
+    #: Cell seconds; about 80 points with moves and stationary measurements.
+    timeout_s: float | None = 1800.0
+
+    def __init__(self, service: MeasurementService) -> None:
+        self.service = service
+
+    async def run(self, args: LatchedArguments, progress: ProgressReporter) -> ActionResult:
+        """Run the calibration cycle."""
+        outcome = await self.service.calibrate(_progress(progress))
+        if outcome.status != "done":
+            raise _failed(outcome)
+        s = outcome.summary
+        return ActionResult(registers={"RunId": outcome.run_id, "ResultVerdict": VERDICT_PASS,
+                                       "CalibResidualRms": s["position_rms_mm"],
+                                       "CalibRotationResidual": s["rotation_rms_deg"]},
+                            message=f"calibration version {s['calibration_version']}")
+
+
+class InspectionAction:
+    """Action 11: inspect the part with plan `PlanNumber`."""
+
+    number = ActionNumber.PART_INSPECTION
+    #: Cell seconds.
+    timeout_s: float | None = 1800.0
+
+    def __init__(self, service: MeasurementService) -> None:
+        self.service = service
+
+    async def run(self, args: LatchedArguments, progress: ProgressReporter) -> ActionResult:
+        """Run the inspection cycle and report the verdict and key values."""
+        plan_number = int(args["PlanNumber"])
+        if plan_number not in self.service.plans:
+            raise ActionFailed(ErrorID.UNKNOWN_PLAN, f"no inspection plan {plan_number}; known "
+                               f"{sorted(self.service.plans)}")
+        try:
+            outcome = await self.service.inspect(plan_number, _progress(progress))
+        except NoCalibrationError as exc:
+            raise ActionFailed(ErrorID.NO_CALIBRATION, str(exc)) from None
+        if outcome.status not in ("passed", "failed"):
+            raise _failed(outcome)
+        registers: dict[str, float | int | bool] = {
+            "RunId": outcome.run_id, "ResultVerdict": VERDICT_PASS if outcome.passed else VERDICT_FAIL}
+        names = {"diameter": "ResultDiameter", "axis_angle": "ResultAxisAngle",
+                 "thickness_min": "ResultThicknessMin", "thickness_max": "ResultThicknessMax",
+                 "thickness_mean": "ResultThicknessMean", "thickness_std": "ResultThicknessStd"}
+        for feature in outcome.summary["features"].values():
+            for check, value in feature["checks"].items():
+                if check in names:
+                    registers[names[check]] = value["actual"]
+        return ActionResult(registers=registers, message=f"inspection run {outcome.run_id}: "
+                            f"{'pass' if outcome.passed else 'fail'}")
+
+
+class CellFaultResetAction:
+    """Action 90: clear the handshake's latched fault and reset the Automation Interface supervisor."""
+
+    number = ActionNumber.FAULT_RESET
+    timeout_s: float | None = 5.0
+
+    def __init__(self, clear_fault: Callable[[], None], supervisor_reset: Callable[[], Awaitable[bool]]) -> None:
+        self._clear_fault = clear_fault
+        self._supervisor_reset = supervisor_reset
+
+    async def run(self, args: LatchedArguments, progress: ProgressReporter) -> ActionResult:
+        """Reset; refused (ErrorID NOT_READY) while the WATCHDOG / link condition lasts."""
+        self._clear_fault()
+        try:
+            ok = await self._supervisor_reset()
+        except GatewayError as exc:
+            raise ActionFailed(ErrorID.NOT_READY, f"reset refused: {exc}") from None
+        if not ok:
+            raise ActionFailed(ErrorID.NOT_READY, "reset refused: WATCHDOG is still low or the I/O link is down")
+        return ActionResult(message="fault reset")
