@@ -39,6 +39,33 @@ MEAS_Q0 = 26
 MEAS_TRACKER_STATUS = 34
 MEAS_VALID = 36
 MEAS_X64 = 40
+RUN_ID = 8
+PROGRESS_POINT = 10
+PROGRESS_POINTS = 11
+PROGRESS_FEATURE = 12
+RESULT_VERDICT = 60
+RESULT_DIAMETER = 62
+RESULT_AXIS_ANGLE = 64
+RESULT_THICKNESS_MIN = 66
+RESULT_THICKNESS_MAX = 68
+RESULT_THICKNESS_MEAN = 70
+RESULT_THICKNESS_STD = 72
+CALIB_RESIDUAL_RMS = 74
+CALIB_ROTATION_RESIDUAL = 76
+
+#: Cycle result input registers by name: (address, type).
+CYCLE_RESULTS: dict[str, tuple[int, str]] = {
+    "RunId": (RUN_ID, "u32"),
+    "ResultVerdict": (RESULT_VERDICT, "u16"),
+    "ResultDiameter": (RESULT_DIAMETER, "f32"),
+    "ResultAxisAngle": (RESULT_AXIS_ANGLE, "f32"),
+    "ResultThicknessMin": (RESULT_THICKNESS_MIN, "f32"),
+    "ResultThicknessMax": (RESULT_THICKNESS_MAX, "f32"),
+    "ResultThicknessMean": (RESULT_THICKNESS_MEAN, "f32"),
+    "ResultThicknessStd": (RESULT_THICKNESS_STD, "f32"),
+    "CalibResidualRms": (CALIB_RESIDUAL_RMS, "f32"),
+    "CalibRotationResidual": (CALIB_ROTATION_RESIDUAL, "f32"),
+}
 
 #: Holding-register arguments by name: (address, type).
 ARGUMENTS: dict[str, tuple[int, str]] = {

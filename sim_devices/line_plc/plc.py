@@ -7,6 +7,7 @@ results. Faults on demand: pulse twice, pulse while busy, invalid action, discon
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pymodbus.client import AsyncModbusTcpClient
@@ -59,6 +60,8 @@ class SimLinePlc:
     #: Cell seconds to wait for RobotReady / for the end of an action.
     ready_timeout_s = 10.0
     action_timeout_s = 60.0
+    #: Cell seconds a calibration or inspection cycle may take.
+    cycle_timeout_s = 1800.0
 
     def __init__(self, host: str = "127.0.0.1", port: int = 5020, unit_id: int = 1, clock: Clock | None = None,
                  word_order: WordOrder = WordOrder.ABCD) -> None:
@@ -181,6 +184,36 @@ class SimLinePlc:
         for i in range(4):
             out[f"q{i}"] = val(addr.MEAS_Q0 + 2 * i, "f32", 2)
         return out
+
+    async def read_cycle_results(self) -> dict[str, float | int]:
+        """RunId and the calibration / inspection result registers."""
+        return {name: await self.read_value(address, kind) for name, (address, kind) in addr.CYCLE_RESULTS.items()}
+
+    async def read_progress(self) -> tuple[int, int, int]:
+        """(point k, points n, feature index) of the running cycle."""
+        regs = await self.input_registers(addr.PROGRESS_POINT, 3)
+        return regs[0], regs[1], regs[2]
+
+    async def run_cycle(self, action: int, arguments: dict[str, float | int] | None = None,
+                        on_progress: Callable[[int, int, int], None] | None = None) -> CycleOutcome:
+        """A calibration (10) or inspection (11) action, reporting progress while it runs."""
+        await self.start_action(action, arguments)
+        last = None
+        deadline = self.clock.now() + self.cycle_timeout_s
+        while True:
+            f = await self.flags()
+            if (f.done or f.error) and not f.busy:
+                break
+            if self.clock.now() > deadline:
+                raise HandshakeTimeout(f"cycle action {action} did not end within {self.cycle_timeout_s} s")
+            progress = await self.read_progress()
+            if on_progress is not None and progress != last:
+                on_progress(*progress)
+                last = progress
+            await self.clock.sleep(self.poll_period_s * 10)
+        outcome = await self.finish_action(action)
+        outcome.results = await self.read_cycle_results()
+        return outcome
 
     async def production_cycle(self, cycles: int, mode: int = 1) -> list[CycleOutcome]:
         """The scripted production cycle: per part, a stationary measurement in `mode`."""

@@ -25,7 +25,7 @@ def test_shipped_test_part_plan() -> None:
     for p in bore.points:  # inside feature: approach radially outwards, onto the wall
         radial = p.position[:2] / np.linalg.norm(p.position[:2])
         assert p.approach[:2] == pytest.approx(radial) and np.linalg.norm(p.position[:2]) == pytest.approx(30.0)
-    assert plan.feature("ring_thickness").tolerances["thickness"] == Tolerance(2.0, -0.3, 0.3)
+    assert plan.feature("ring_thickness").tolerances["thickness"] == Tolerance(2.0, -0.1, 0.1)
 
 
 @pytest.mark.parametrize(("angle", "expected"), [

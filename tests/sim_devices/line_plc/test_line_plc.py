@@ -19,7 +19,12 @@ NAMES = {
     "LATCHED_ACTION": "LatchedAction", "REQUEST_COUNT": "RequestCount", "LAST_REFUSAL": "LastRefusal",
     "REFUSAL_COUNT": "RefusalCount", "TRACKER_ERROR_CODE": "TrackerErrorCode", "MEAS_X": "MeasX",
     "MEAS_Y": "MeasY", "MEAS_Z": "MeasZ", "MEAS_Q0": "MeasQ0", "MEAS_TRACKER_STATUS": "MeasTrackerStatus",
-    "MEAS_VALID": "MeasValid", "MEAS_X64": "MeasX64",
+    "MEAS_VALID": "MeasValid", "MEAS_X64": "MeasX64", "RUN_ID": "RunId", "PROGRESS_POINT": "ProgressPoint",
+    "PROGRESS_POINTS": "ProgressPoints", "PROGRESS_FEATURE": "ProgressFeature", "RESULT_VERDICT": "ResultVerdict",
+    "RESULT_DIAMETER": "ResultDiameter", "RESULT_AXIS_ANGLE": "ResultAxisAngle",
+    "RESULT_THICKNESS_MIN": "ResultThicknessMin", "RESULT_THICKNESS_MAX": "ResultThicknessMax",
+    "RESULT_THICKNESS_MEAN": "ResultThicknessMean", "RESULT_THICKNESS_STD": "ResultThicknessStd",
+    "CALIB_RESIDUAL_RMS": "CalibResidualRms", "CALIB_ROTATION_RESIDUAL": "CalibRotationResidual",
 }
 
 
@@ -28,7 +33,7 @@ def test_the_simulators_addresses_equal_the_register_map():
     assert set(constants) == set(NAMES)
     for constant, name in NAMES.items():
         assert constants[constant] == entry(name).address, constant
-    for name, (address, kind) in addr.ARGUMENTS.items():
+    for name, (address, kind) in {**addr.ARGUMENTS, **addr.CYCLE_RESULTS}.items():
         assert (entry(name).address, entry(name).type) == (address, kind)
 
 

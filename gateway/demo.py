@@ -1,0 +1,215 @@
+"""The demo: a simulated production line calibrates the cell, accepts one part and rejects another.
+
+Everything runs on loopback in this process, over the real transports: the simulated line PLC
+is a Modbus TCP client of the gateway's server; the gateway reaches the simulated Automation
+Interface as a Modbus TCP remote-I/O module, the simulated robot and tracker over Zenoh. The
+PLC asks for action 10 (workspace calibration), then action 11 (inspection, plan 1) twice; between
+the two inspections the line delivers a part with deviations (diameter 59.6 mm, axis tilted
+1.2 deg, a ring segment 0.15 mm thinner). Every number printed is compared with the simulated
+world's ground truth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gateway.cell import Cell, build_cell, load_config
+from gateway.cycles.calibration import transform_error
+from gateway.cycles.plan import shipped_plans
+from gateway.report import write_report
+from protocol.transforms import compose, invert
+
+Printer = Callable[[str], None]
+
+
+def free_port() -> int:
+    """A free loopback TCP port."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def demo_cell(time_scale: float, workdir: Path, seed: int = 0) -> Cell:
+    """The built-in cell on free loopback ports, its store under `workdir`."""
+    config = load_config()
+    config = dataclasses.replace(
+        config, time_scale=time_scale,
+        plc=dataclasses.replace(config.plc, port=free_port()),
+        tracker=dataclasses.replace(config.tracker, endpoint=f"tcp/127.0.0.1:{free_port()}",
+                                    sim={**config.tracker.sim, "seed": seed}),
+        robot=dataclasses.replace(config.robot, io={**config.robot.io, "port": free_port()}, seed=seed),
+        cycles=dataclasses.replace(config.cycles, storage_path=str(workdir / "gateway.sqlite3")),
+    )
+    return build_cell(config)
+
+
+@dataclass
+class DemoResult:
+    """What the demo measured, next to the ground truth (for the tests and the summary)."""
+
+    calibration: dict[str, Any] = field(default_factory=dict)
+    inspections: list[dict[str, Any]] = field(default_factory=list)
+    reports: list[Path] = field(default_factory=list)
+
+
+def thickness_truth(part: Any, points_part: np.ndarray) -> np.ndarray:
+    """True ring thickness under each measured point (the thin segment is thinner)."""
+    angles = np.degrees(np.arctan2(points_part[:, 1], points_part[:, 0])) % 360.0
+    thin = (angles >= part.thin_from_deg) & (angles <= part.thin_to_deg)
+    return np.where(thin, part.ring_thickness - part.thinning, part.ring_thickness)
+
+
+class Progress:
+    """Prints 'point k of n (feature)' while a cycle runs: in place on a terminal, else every 10 points."""
+
+    def __init__(self, label: str, features: list[str], out: Printer, tty: bool) -> None:
+        self.label, self.features, self.out, self.tty = label, features, out, tty
+        self.last_printed = -10
+
+    def __call__(self, point: int, points: int, feature: int) -> None:
+        name = self.features[feature] if 0 <= feature < len(self.features) else "?"
+        text = f"    {self.label}: point {min(point + 1, points)} of {points} ({name})"
+        if self.tty:
+            sys.stdout.write("\r" + text.ljust(72))
+            sys.stdout.flush()
+        elif point - self.last_printed >= 10 or point + 1 >= points:
+            self.out(text)
+            self.last_printed = point
+
+    def done(self) -> None:
+        if self.tty:
+            sys.stdout.write("\r" + " " * 72 + "\r")
+
+
+async def run_demo(time_scale: float = 50.0, workdir: Path = Path("var/demo"), out: Printer = print,
+                   seed: int = 0, tty: bool | None = None) -> DemoResult:
+    """Run the whole demo; returns the measured values and their ground truth."""
+    from sim_devices.line_plc import SimLinePlc
+    from sim_devices.world import load_world
+
+    tty = sys.stdout.isatty() if tty is None else tty
+    workdir.mkdir(parents=True, exist_ok=True)
+    result = DemoResult()
+    cell = demo_cell(time_scale, workdir, seed)
+    out(f"Starting the simulated cell (time x{time_scale:g}): tracker, Automation Interface, robot, world, "
+        f"line PLC; gateway Modbus on 127.0.0.1:{cell.config.plc.port}")
+    async with cell:
+        plc = SimLinePlc("127.0.0.1", cell.config.plc.port, clock=cell.clock, word_order=cell.config.plc.word_order)
+        plc.ready_timeout_s = 120.0
+        async with plc:
+            world = cell.devices.world
+            calibration_features = ["registration (30 poses)", "table plane", "circle c1", "circle c2"]
+            out("\n1. Line PLC -> action 10: workspace calibration")
+            progress = Progress("calibration", calibration_features, out, tty)
+            cal = await plc.run_cycle(10, on_progress=progress)
+            progress.done()
+            if not cal.done:
+                raise RuntimeError(f"calibration failed with ErrorID {cal.error_id}; see `gateway runs list`")
+            result.calibration = _calibration_truth(cell, world, cal.results)
+            _print_calibration(result.calibration, out)
+            plan = shipped_plans()[1]
+            for label, world_name in (("good part", None), ("part with deviations", "deviating")):
+                if world_name:
+                    out("\n   The line delivers the next part (simulated: inside diameter 59.6 mm, axis tilted "
+                        "1.2 deg, ring 0.15 mm thinner between 200 and 260 deg).")
+                    world.replace_part(load_world(world_name))
+                out(f"\n{2 + len(result.inspections)}. Line PLC -> action 11, plan 1: inspect the {label}")
+                progress = Progress("inspection", [f.name for f in plan.features], out, tty)
+                outcome = await plc.run_cycle(11, {"PlanNumber": 1}, on_progress=progress)
+                progress.done()
+                if not outcome.done and outcome.error_id != 0:
+                    raise RuntimeError(f"inspection failed with ErrorID {outcome.error_id}")
+                inspection = _inspection_truth(cell, world, outcome.results, label)
+                result.inspections.append(inspection)
+                _print_inspection(inspection, out)
+        for run_id in [result.calibration["run_id"]] + [i["run_id"] for i in result.inspections]:
+            result.reports.append(write_report(cell.store, run_id, workdir / f"run-{run_id}.html"))
+    out("\nReports (self-contained HTML):")
+    for path in result.reports:
+        out(f"    {path}")
+    out(f"Stored runs: gateway runs list --db {workdir / 'gateway.sqlite3'}")
+    return result
+
+
+def _calibration_truth(cell: Cell, world: Any, registers: dict[str, Any]) -> dict[str, Any]:
+    stored = cell.store.calibration()
+    T = stored["transforms"]
+    # The robot reports coordinates in its (slightly wrong) nominal model: the transform the
+    # registration can and should find is the true base pose composed with that systematic error.
+    T_true_registration = compose(world.T_tracker_robot, world.config.robot.T_error)
+    T_true_robot_dkp = compose(invert(T_true_registration), world.T_tracker_dkp)
+    rows = {}
+    for name, measured, truth in (("T_tracker_robot", T["T_tracker_robot"], T_true_registration),
+                                  ("T_tracker_dkp", T["T_tracker_dkp"], world.T_tracker_dkp),
+                                  ("T_robot_dkp", T["T_robot_dkp"], T_true_robot_dkp)):
+        dt, dr = transform_error(measured, truth)
+        rows[name] = {"translation_error_mm": dt, "rotation_error_deg": dr}
+    return {"run_id": int(registers["RunId"]), "version": stored["version"], "transforms": rows,
+            "position_rms_mm": float(registers["CalibResidualRms"]),
+            "rotation_rms_deg": float(registers["CalibRotationResidual"]), "quality": stored["quality"]}
+
+
+def _print_calibration(c: dict[str, Any], out: Printer) -> None:
+    out(f"   Calibration version {c['version']} (run {c['run_id']}): registration residuals "
+        f"{c['position_rms_mm']:.3f} mm / {c['rotation_rms_deg']:.4f} deg RMS over 30 poses")
+    for name, row in c["transforms"].items():
+        out(f"     {name:<16} vs ground truth: {row['translation_error_mm']:.4f} mm, "
+            f"{row['rotation_error_deg']:.4f} deg")
+
+
+def _inspection_truth(cell: Cell, world: Any, registers: dict[str, Any], label: str) -> dict[str, Any]:
+    run_id = int(registers["RunId"])
+    part = world.config.part
+    features = {f["name"]: f["result"] for f in cell.store.features(run_id)}
+    checks = {(r["feature"], r["name"]): r for r in cell.store.results(run_id)}
+    ring_points = np.asarray(features["ring_thickness"]["points_part"])
+    true_thickness = thickness_truth(part, ring_points)
+    measured_thickness = np.asarray(features["ring_thickness"]["distances"])
+    rows = [
+        ("bore", "diameter", "mm", float(registers["ResultDiameter"]), part.cylinder_inner_diameter),
+        ("bore", "axis_angle", "deg", float(registers["ResultAxisAngle"]), abs(part.cylinder_tilt_deg)),
+        ("ring_thickness", "thickness_min", "mm", float(registers["ResultThicknessMin"]),
+         float(true_thickness[int(np.argmin(measured_thickness))])),
+        ("ring_thickness", "thickness_max", "mm", float(registers["ResultThicknessMax"]),
+         float(true_thickness[int(np.argmax(measured_thickness))])),
+        ("ring_thickness", "thickness_mean", "mm", float(registers["ResultThicknessMean"]),
+         float(true_thickness.mean())),
+        ("pad", "flatness", "mm", float(checks[("pad", "flatness")]["actual"]), 0.0),
+    ]
+    table = []
+    for feature, name, unit, actual, truth in rows:
+        check = checks.get((feature, name), {})
+        table.append({"feature": feature, "name": name, "unit": unit, "actual": actual, "truth": truth,
+                      "error": actual - truth, "nominal": check.get("nominal"), "passed": check.get("passed"),
+                      "tolerance": None if check.get("lower_tol") is None
+                      else (check["lower_tol"], check["upper_tol"])})
+    per_point_error = measured_thickness - true_thickness
+    return {"label": label, "run_id": run_id, "passed": int(registers["ResultVerdict"]) == 1, "rows": table,
+            "thickness_point_error_max_mm": float(np.max(np.abs(per_point_error))),
+            "feature_verdicts": {name: all(r["passed"] is not False for r in table if r["feature"] == name)
+                                 for name in ("pad", "ring_thickness", "bore")}}
+
+
+def _print_inspection(i: dict[str, Any], out: Printer) -> None:
+    verdict = "PASS" if i["passed"] else "FAIL"
+    out(f"   Run {i['run_id']}: {verdict}")
+    out(f"     {'feature':<15}{'value':<16}{'measured':>10}{'truth':>10}{'error':>9}  {'tolerance':<22}status")
+    for r in i["rows"]:
+        tol = "" if r["tolerance"] is None else f"{r['nominal']:g} {r['tolerance'][0]:+g}/{r['tolerance'][1]:+g}"
+        status = {True: "pass", False: "FAIL", None: "-"}[r["passed"]]
+        unit = r["unit"]
+        out(f"     {r['feature']:<15}{r['name'] + ' (' + unit + ')':<16}{r['actual']:>10.4f}{r['truth']:>10.4f}"
+            f"{r['error']:>+9.4f}  {tol:<22}{status}")
+    out(f"     per-point thickness error vs truth: max {i['thickness_point_error_max_mm']:.4f} mm")
+
+
+__all__ = ["DemoResult", "demo_cell", "run_demo", "thickness_truth"]
