@@ -41,10 +41,10 @@ class CalibrationSettings:
     seed: int = 11
     #: Box of registration TCP positions in the robot frame: centre and half sizes (mm).
     pose_centre: tuple[float, float, float] = (800.0, 0.0, 1050.0)
-    pose_half_size: tuple[float, float, float] = (150.0, 250.0, 80.0)
+    pose_half_size: tuple[float, float, float] = (250.0, 350.0, 150.0)
     #: Probe-down orientation (A, B, C) and the spread of each angle around it (deg).
     orientation: tuple[float, float, float] = (180.0, 0.0, 0.0)
-    orientation_spread: tuple[float, float, float] = (35.0, 20.0, 20.0)
+    orientation_spread: tuple[float, float, float] = (40.0, 25.0, 25.0)
     #: Stationary mode of the registration measurements (the robot's repeatability dominates there).
     measurement: str = "fast"
     #: Stationary mode of the table touches (they fix T_tracker_dkp: the tracker's noise dominates).
