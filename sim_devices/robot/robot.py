@@ -73,6 +73,11 @@ class SimRobot:
     probe_timeout = 4.0
     #: Angular speed of positioning moves (deg/s).
     angular_speed = 90.0
+    #: Multiplies the duration of motion (LIN moves and probing cycles); 0 makes moves instant
+    #: (one interpolation step, probing steps without waiting), for the cycle benchmark.
+    motion_time_scale = 1.0
+    #: Cell seconds between two checks of an awaited input ($IN[1] go); the KRL waits per cycle.
+    input_poll_period = cycle
 
     def __init__(
         self, clock: Clock, world: World, interface: AutomationInterface, seed: int | None = 0
@@ -161,7 +166,7 @@ class SimRobot:
 
     async def _wait(self, condition: Callable[[], bool]) -> None:
         while not condition():
-            await self.clock.sleep(self.cycle)
+            await self.clock.sleep(self.input_poll_period)
 
     def _report(self, target: RobotTarget, status: str, touch: float | None = None, message: str = "") -> MoveReport:
         return MoveReport(target.seq, status, self.pose_act_mes(), self.clock.now(), touch, message)
@@ -193,7 +198,7 @@ class SimRobot:
         distance = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
         rotations = Rotation.from_matrix(np.stack([T_start[:3, :3], T_goal[:3, :3]]))
         angle = math.degrees((rotations[0].inv() * rotations[1]).magnitude())
-        duration = max(distance / self.robot_cfg.linear_speed, angle / self.angular_speed)
+        duration = max(distance / self.robot_cfg.linear_speed, angle / self.angular_speed) * self.motion_time_scale
         steps = max(1, math.ceil(duration / self.cycle))
         slerp = Slerp([0.0, 1.0], rotations)
         t_next = self.clock.now()
@@ -215,7 +220,7 @@ class SimRobot:
             T[:3, 3] = (1 - s) * T_start[:3, 3] + s * T_goal[:3, 3]
             self.T_robot_tip = T
             self._update_world()
-            t_next += self.cycle
+            t_next += self.cycle * self.motion_time_scale
             await self.clock.sleep_until(t_next)
         self.T_robot_tip = T_goal.copy()
         self._draw_jitter()  # the stop point scatters within the repeatability
@@ -258,7 +263,7 @@ class SimRobot:
             self.T_robot_tip[:3, 3] += step
             self._update_world()
             cycles += 1
-            t_next += self.cycle
+            t_next += self.cycle * self.motion_time_scale
             await self.clock.sleep_until(t_next)
 
 

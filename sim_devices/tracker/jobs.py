@@ -40,6 +40,9 @@ class JobTiming:
     lock_radius_mm: float = 5.0
     #: Largest go-to distance accepted (m).
     max_distance_m: float = 160.0
+    #: Multiplies the stationary durations (0: the result comes on the next cycle, for the cycle
+    #: benchmark's zero-measurement-time run); the noise still averages over the nominal duration.
+    stationary_time_scale: float = 1.0
 
 
 class JobFailed(Exception):

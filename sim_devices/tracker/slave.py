@@ -397,7 +397,7 @@ class SimTracker:
             if self._visible_pose(now) is None:
                 raise JobFailed(jobs.error_code(self.profile, self.no_target_error))
             job.averaging_s = STATIONARY_MODES[mode][1]
-            job.ends_at = now + job.averaging_s
+            job.ends_at = now + job.averaging_s * t.stationary_time_scale
             job.position_sum = np.zeros(3)
         elif job.name == "SET_TARGET":
             if int(job.args["target_id"]) not in self.known_targets:

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import asyncio
 import math
 
 import numpy as np
 import pytest
 
 from gateway.clock import ScaledClock
-from protocol.transforms import compose, from_kuka, invert
+from protocol.transforms import compose, from_kuka, invert, rotate
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.interface import HEARTBEAT_BIT
 from sim_devices.robot import RobotTarget, SimRobot
@@ -161,3 +162,49 @@ async def test_next_move_lifts_off_after_a_touch_but_a_new_contact_is_a_collisio
         assert crash.status == "touched" and "collision" in crash.message
     finally:
         await _close(h)
+
+
+class SleepLog(ScaledClock):
+    """A scaled clock that notes every cell-time sleep the robot program asks for."""
+
+    def __init__(self, factor: float) -> None:
+        super().__init__(factor)
+        self.robot_sleeps: list[float] = []
+
+    async def sleep(self, cell_seconds: float) -> None:
+        task = asyncio.current_task()
+        if task is not None and task.get_name() == "sim-robot":
+            self.robot_sleeps.append(cell_seconds)
+        await super().sleep(cell_seconds)
+
+
+async def _probe_table(motion_time_scale: float):
+    clock = SleepLog(20)
+    h = Harness(clock, seed=4)
+    h.robot.motion_time_scale = motion_time_scale
+    h.robot.input_poll_period = 0.003
+    await h.ai.start()
+    h.beat()
+    await h.robot.start()
+    try:
+        world = h.world
+        normal = rotate(world.T_tracker_table, (0.0, 0.0, 1.0))
+        start = world.to_robot(world.table_point(100.0, -100.0) + (10.0 + world.tip_radius) * normal)
+        approach = tuple(-world.direction_to_robot(normal))
+        reached = await h.move(RobotTarget(1, (*start, 180.0, 0.0, 0.0)))
+        touched = await h.move(RobotTarget(2, (*start, 180.0, 0.0, 0.0), approach, probing=True))
+        motion_sleeps = [s for s in clock.robot_sleeps if s != h.robot.input_poll_period]
+        return reached, touched, motion_sleeps
+    finally:
+        await _close(h)
+
+
+async def test_zero_motion_time_scale_keeps_the_geometry_and_never_waits():
+    reached0, touched0, sleeps0 = await _probe_table(0.0)
+    reached1, touched1, sleeps1 = await _probe_table(1.0)
+    assert (reached0.status, touched0.status) == (reached1.status, touched1.status) == ("reached", "touched")
+    # same interpolation targets, same 0.05 mm probing steps: the same stop and touch poses
+    np.testing.assert_allclose(reached0.pose_act_mes, reached1.pose_act_mes, atol=1e-9)
+    np.testing.assert_allclose(touched0.pose_act_mes, touched1.pose_act_mes, atol=1e-9)
+    assert max(sleeps0) <= 0.0  # every motion cycle is due at once
+    assert max(sleeps1) > 0.5 * SimRobot.cycle  # the real-time robot waits out its 12 ms cycles

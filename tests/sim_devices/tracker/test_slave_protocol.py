@@ -326,3 +326,15 @@ async def test_a_bad_pose_from_the_target_source_is_an_invalid_sample(make_bench
     await b.booted()
     f = await b.cycle()
     assert not f.status & P.valid_bit and b.sim.bad_target_poses >= 1
+
+
+async def test_stationary_time_scale_zero_completes_on_the_next_cycle(make_bench):
+    from sim_devices.tracker import JobTiming
+
+    bench = make_bench(timing=JobTiming(stationary_time_scale=0.0))
+    await bench.booted()
+    t0 = bench.t
+    f, _ = await run_job(bench, "STATIONARY_MEASUREMENT", (2,))  # precise: 5 s at scale 1
+    assert f.response.status == STATUS["COMPLETED"]
+    assert bench.t - t0 <= 3 * bench.period
+    np.testing.assert_allclose(position_of(f), T_TRACKER_TMAC[:3, 3], atol=1e-9)

@@ -1,0 +1,346 @@
+"""Benchmark: the gateway's own time per measured point next to the device time of a real cycle.
+
+One orchestrated plan (24 table-plane touch points on three rings, each reached through a via
+pose 50 mm above the surface, as an inspection cycle moves) runs over the real transports on
+loopback: Modbus TCP remote I/O for the handshake lines, Zenoh for the robot stream and the
+tracker's RTFP frames, SQLite for the records, all on the real-time clock.
+
+- gateway: the simulators are set to (near) zero device time: `SimRobot.motion_time_scale = 0`
+  (LIN moves in one interpolation step, probing steps of 0.05 mm without waiting),
+  `SimRobot.input_poll_period = 1 ms` (the simulated KRL sees confirmed go at once), the tracker
+  at its 1000 Hz top rate and `JobTiming(stationary_time_scale=0)`. The wall time per point is
+  then the gateway (orchestrator, robot link handshake, tracker master, storage commit) plus
+  the transports plus what is left of the simulators; the simulated robot's own execution
+  time (its probing loop still steps through the world model) is measured and subtracted.
+- device: the time the same points take on the real cell, computed from the same run's
+  geometry (the actual path lengths from the robot's reported poses): LIN at the robot's
+  250 mm/s (rotations at 90 deg/s), probing at 0.05 mm per 12 ms RSI cycle over the distance
+  actually probed, and the tracker measurement: one cyclic period at 250 Hz for the sample at
+  the touch, or 0.5 s for a fast stationary measurement.
+
+Three variants: "touch" (the cyclic sample at the touch), "fast" (a stationary measurement per
+point) and "touch, poll 2 ms" (the gateway's Modbus poll period lowered from 10 ms to 2 ms, to
+show how much of the overhead is the poll period).
+
+Run: .venv/bin/python benchmarks/cycle.py [--points 24]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import itertools
+import json
+import math
+import multiprocessing as mp
+import socket
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gateway.clock import RealClock
+from gateway.cycles.orchestrator import CycleOrchestrator, FeatureSteps, MoveOutcome, PointStep, TrackerSample
+from gateway.io.factory import IOConfig
+from gateway.io.modbus_remote import ModbusRemoteIO
+from gateway.robot.factory import build_robot_side
+from gateway.robot.link import RobotLink
+from gateway.robot.port import RobotLinkPort
+from gateway.robot.pose import KukaPose
+from gateway.storage import Store
+from gateway.tracker import TrackerClient, TrackerLinkConfig
+from gateway.tracker.client import master_transport
+from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
+from protocol.transforms import make_transform, rotate, to_kuka
+from sim_devices.robot.robot import SimRobot
+from sim_devices.tracker import SimTracker
+from sim_devices.tracker.jobs import STATIONARY_MODES, JobTiming
+from sim_devices.tracker.zenoh_link import sim_tracker_transport
+from sim_devices.world.cell import build_sim_cell
+from sim_devices.world.config import load_world
+from sim_devices.world.world import World
+
+#: Probe pointing down in the robot frame of the default world.
+DOWN = (180.0, 0.0, 0.0)
+#: Ball-centre standoff of the probing start pose and of the via pose above each point (mm).
+STANDOFF_MM = 10.0
+VIA_MM = 50.0
+#: Cyclic rate of the tracker in the real cell (Hz); the touch sample waits one period.
+REAL_TRACKER_RATE_HZ = 250.0
+#: Overhead target of issue 7 item 10.
+TARGET_FRACTION = 0.01
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def table_points(n: int) -> list[tuple[float, float]]:
+    """`n` table points (table frame, mm) on rings of 90/150/210 mm in the half y < 0, away
+    from the part (y > 45), the bore c1 (r 40) and the pin hole c2 (180, 0); serpentine order."""
+    radii = (90.0, 150.0, 210.0)
+    per_ring = math.ceil(n / len(radii))
+    points = []
+    for i, r in enumerate(radii):
+        angles = np.linspace(-160.0, -20.0, per_ring)
+        for a in (angles if i % 2 == 0 else angles[::-1]):
+            points.append((r * math.cos(math.radians(a)), r * math.sin(math.radians(a))))
+    return points[:n]
+
+
+class TimedStore(Store):
+    """The real SQLite store, stamping the wall time of every committed point."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        self.stamps: list[float] = []
+        self.commit_s: list[float] = []
+
+    def record_point(self, *args: Any, **kwargs: Any) -> Any:
+        """Record (and commit) the point, then stamp it."""
+        t = time.perf_counter()
+        result = super().record_point(*args, **kwargs)
+        self.stamps.append(time.perf_counter())
+        self.commit_s.append(self.stamps[-1] - t)
+        return result
+
+
+class TimedRobotPort(RobotLinkPort):
+    """The gateway's RobotLinkPort, stamping the wall time of each move's call and return."""
+
+    def __init__(self, link: RobotLink) -> None:
+        super().__init__(link)
+        self.spans: list[tuple[float, float]] = []
+
+    async def move(self, pose, approach, probing) -> MoveOutcome:
+        """One move, timed."""
+        t = time.perf_counter()
+        outcome = await super().move(pose, approach, probing)
+        self.spans.append((t, time.perf_counter()))
+        return outcome
+
+
+class ClientTrackerPort:
+    """The orchestrator's TrackerPort over the gateway's TrackerClient."""
+
+    def __init__(self, client: TrackerClient) -> None:
+        self.client = client
+        self.measure_s: list[float] = []
+
+    async def measure(self, mode: str) -> TrackerSample:
+        """The cyclic sample at the touch ("touch") or a stationary measurement (mode name)."""
+        t = time.perf_counter()
+        m = await (self.client.next_valid(2.0) if mode == "touch" else self.client.stationary(mode))
+        T = make_transform(np.array(m.rotation), np.array(m.position_mm)) if m.rotation else np.eye(4)
+        self.measure_s.append(time.perf_counter() - t)
+        return TrackerSample(T, m.status, m.valid, None, m.cell_time)
+
+
+def _timed_execute(robot: SimRobot, spans: list[tuple[float, float]]) -> None:
+    """Stamp the wall time the simulated robot starts and ends executing each move."""
+    execute = robot._execute
+
+    async def timed(target):
+        t = time.perf_counter()
+        try:
+            return await execute(target)
+        finally:
+            spans.append((t, time.perf_counter()))
+
+    robot._execute = timed  # type: ignore[method-assign]
+
+
+def _plan(world, points: list[tuple[float, float]]) -> list[PointStep]:
+    normal = rotate(world.T_tracker_table, (0.0, 0.0, 1.0))
+    approach = tuple(-world.direction_to_robot(normal))
+    steps = []
+    for k, (x, y) in enumerate(points):
+        surface = world.table_point(x, y)
+
+        def above(h: float, surface: np.ndarray = surface) -> tuple[float, ...]:
+            return KukaPose(*world.to_robot(surface + (h + world.tip_radius) * normal), *DOWN).as_tuple()
+
+        steps.append(PointStep("table_plane", k, above(STANDOFF_MM), np.array(approach), True, via=(above(VIA_MM),)))
+    return steps
+
+
+def _lin_s(a: tuple[float, ...], b: tuple[float, ...], linear_speed: float) -> float:
+    """Device time of a LIN from pose a to pose b (the controller's own profile: the slower of
+    translation and rotation)."""
+    from scipy.spatial.transform import Rotation
+
+    Ta, Tb = (make_transform_from_kuka(p) for p in (a, b))
+    distance = float(np.linalg.norm(Tb[:3, 3] - Ta[:3, 3]))
+    angle = math.degrees((Rotation.from_matrix(Ta[:3, :3]).inv() * Rotation.from_matrix(Tb[:3, :3])).magnitude())
+    return max(distance / linear_speed, angle / SimRobot.angular_speed)
+
+
+def make_transform_from_kuka(p: tuple[float, ...]) -> np.ndarray:
+    """4x4 transform of a KUKA pose tuple."""
+    from protocol.transforms import from_kuka
+
+    return from_kuka(*p)
+
+
+def device_times(home: tuple[float, ...], steps: list[PointStep], results: list, mode: str,
+                 linear_speed: float) -> list[dict[str, float]]:
+    """Per point: the real cell's motion, probing and measurement time over this run's path."""
+    measure_s = 1.0 / REAL_TRACKER_RATE_HZ if mode == "touch" else STATIONARY_MODES[
+        {"standard": 0, "fast": 1, "precise": 2}[mode]][1]
+    per_point, here, moves = [], home, iter(results)
+    for step in steps:
+        motion = 0.0
+        for via in step.via:
+            motion += _lin_s(here, via, linear_speed)
+            here = next(moves).measured_tcp.as_tuple()
+        motion += _lin_s(here, step.pose, linear_speed)
+        probe = next(moves)
+        here = probe.measured_tcp.as_tuple()
+        probed_mm = float(np.linalg.norm(np.array(here[:3]) - np.array(step.pose[:3])))
+        probing = math.ceil(probed_mm / SimRobot.probe_step) * SimRobot.cycle
+        per_point.append({"motion_s": motion, "probing_s": probing, "probed_mm": probed_mm,
+                          "measurement_s": measure_s, "total_s": motion + probing + measure_s})
+    return per_point
+
+
+def _stats(xs: list[float]) -> dict[str, float]:
+    s = sorted(xs)
+    return {"median": statistics.median(s), "p95": s[round(0.95 * (len(s) - 1))], "mean": statistics.fmean(s)}
+
+
+def _simulators(zport: int, mport: int, origin: float, conn) -> None:
+    """Child process: the simulated cell (world, Automation Interface on Modbus TCP, robot, pose
+    stream) and the simulated tracker, set to (near) zero device time; sends the robot's
+    execution spans (perf_counter = CLOCK_MONOTONIC, the same in both processes) at the end."""
+
+    async def main() -> None:
+        clock = RealClock(origin)
+        sim = build_sim_cell("default", clock, ZenohEndpoints(connect=(loopback(zport),)), modbus=("127.0.0.1", mport))
+        sim.robot.motion_time_scale = 0.0
+        sim.robot.input_poll_period = 0.001
+        executing: list[tuple[float, float]] = []
+        _timed_execute(sim.robot, executing)
+        tracker = SimTracker(sim_tracker_transport(sim.session, "cell", "bench"), clock, sim.world,
+                             rate_hz=1000.0, seed=3, timing=JobTiming(stationary_time_scale=0.0))
+        await sim.start()
+        tracker.start()
+        conn.send("ready")
+        await asyncio.to_thread(conn.recv)  # "stop"
+        await tracker.stop()
+        await sim.stop()
+        conn.send(executing)
+
+    asyncio.run(main())
+
+
+async def run_variant(n_points: int, mode: str, poll_period: float | None) -> dict[str, Any]:
+    """One zero-device-time run of the plan; gateway figures beside the computed device figures."""
+    clock = RealClock()
+    world = World(load_world("default"))
+    zport, mport = _free_port(), _free_port()
+    gateway_session = open_session(ZenohEndpoints(listen=(loopback(zport),)))
+    conn, child_conn = mp.Pipe()
+    child = mp.get_context("spawn").Process(target=_simulators, args=(zport, mport, clock.origin, child_conn))
+    child.start()
+    old_poll = ModbusRemoteIO.poll_period
+    if poll_period is not None:
+        ModbusRemoteIO.poll_period = poll_period
+    side = build_robot_side(IOConfig(backend="modbus", port=mport), clock, gateway_session)
+    config = TrackerLinkConfig(key_prefix="cell", tracker_id="bench", offline_timeout_s=5.0, ready_timeout_s=20.0)
+    client = TrackerClient(master_transport(gateway_session, config), clock, config)
+    try:
+        if not await asyncio.to_thread(conn.poll, 30.0):
+            raise RuntimeError("the simulators did not start within 30 s")
+        conn.recv()
+        await side.start()
+        client.start()
+        await side.supervisor.wait_ready(timeout=10.0)
+        await side.link.wait_stream_ready()
+        await client.wait_ready(timeout=20.0)
+        steps = _plan(world, table_points(n_points))
+        home = to_kuka(world.config.robot.home)
+        with tempfile.TemporaryDirectory() as tmp, TimedStore(Path(tmp) / "bench.sqlite3") as store:
+            run_id = store.start_run("benchmark")
+            port = TimedRobotPort(side.link)
+            tracker_port = ClientTrackerPort(client)
+            orch = CycleOrchestrator(port, tracker_port, store, clock, run_id,
+                                     tip_in_tmac=world.p_tmac_tip, measurement=mode)
+            t0 = time.perf_counter()
+            await orch.run([FeatureSteps("table_plane", "plane", steps)], lambda f, r: None)
+            clearance = [abs(float(world.ball_clearance(np.array(p["tip_tracker"]))[0]))
+                         for p in store.points(run_id)]
+            stamps = [t0, *store.stamps]
+            commit_s = store.commit_s
+    finally:
+        await client.stop()
+        await side.stop()
+        gateway_session.close()
+        ModbusRemoteIO.poll_period = old_poll
+        conn.send("stop")
+        executing = conn.recv() if await asyncio.to_thread(conn.poll, 30.0) else []
+        child.join(10.0)
+    wall = [b - a for a, b in itertools.pairwise(stamps)]
+    moves_per_point = 1 + len(steps[0].via)
+    if len(executing) != len(port.spans) or len(port.spans) != moves_per_point * len(steps):
+        raise RuntimeError(f"{len(port.spans)} gateway moves, {len(executing)} robot moves; expected "
+                           f"{moves_per_point * len(steps)}: a move was retried or superseded, rerun")
+
+    def per_point(values: list[float]) -> list[float]:
+        return [sum(values[k * moves_per_point:(k + 1) * moves_per_point]) for k in range(len(steps))]
+
+    sim_exec = per_point([b - a for a, b in executing])
+    gateway = [w - s for w, s in zip(wall, sim_exec, strict=True)]
+    # Gateway phases: from move call to the robot starting (target published, confirmed go written
+    # by FC 15, the simulated KRL's 1 ms input check), from the robot's end to the move's return
+    # (report over Zenoh, DIG IN 2 up seen by the poll, go dropped, DIG IN 2 down seen).
+    go = per_point([e[0] - s[0] for s, e in zip(port.spans, executing, strict=True)])
+    release = per_point([s[1] - e[1] for s, e in zip(port.spans, executing, strict=True)])
+    phases = {"go": go, "release": release, "tracker": tracker_port.measure_s, "storage_commit": commit_s}
+    phases["orchestrator_rest"] = [gw - sum(p[k] for p in phases.values()) for k, gw in enumerate(gateway)]
+    device = device_times(home, steps, port.results, mode, world.config.robot.linear_speed)
+    device_total = [d["total_s"] for d in device]
+    g, d = _stats(gateway), _stats(device_total)
+    return {
+        "mode": mode,
+        "points": len(steps),
+        "modbus_poll_period_ms": (poll_period or old_poll) * 1000,
+        "wall_per_point_s": _stats(wall),
+        "sim_robot_execution_per_point_s": _stats(sim_exec),
+        "gateway_per_point_s": g,
+        "gateway_phases_median_ms": {k: statistics.median(v) * 1000 for k, v in phases.items()},
+        "device_per_point_s": d,
+        "device_breakdown_mean_s": {k: statistics.fmean(p[k] for p in device)
+                                    for k in ("motion_s", "probing_s", "measurement_s")},
+        "probed_mm_mean": statistics.fmean(p["probed_mm"] for p in device),
+        "overhead_fraction_median": g["median"] / d["median"],
+        "overhead_fraction_total": sum(gateway) / sum(device_total),
+        "max_ball_clearance_mm": max(clearance),  # sanity: every touch lies on the surface
+    }
+
+
+async def main(n_points: int) -> dict[str, Any]:
+    """The three variants, one after the other."""
+    variants = [await run_variant(n_points, "touch", None), await run_variant(n_points, "fast", None),
+                await run_variant(n_points, "touch", 0.002)]
+    return {"target_fraction": TARGET_FRACTION, "variants": variants}
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=24)
+    result = asyncio.run(main(parser.parse_args().points))
+    print(json.dumps(result, indent=2))
+    for v in result["variants"]:
+        g, d = v["gateway_per_point_s"], v["device_per_point_s"]
+        ok = "meets" if v["overhead_fraction_total"] < TARGET_FRACTION else "MISSES"
+        print(
+            f"cycle [{v['mode']}, Modbus poll {v['modbus_poll_period_ms']:.0f} ms]: {v['points']} points, "
+            f"gateway {g['median'] * 1000:.1f} ms/point median (p95 {g['p95'] * 1000:.1f} ms) vs device "
+            f"{d['median']:.2f} s/point median: overhead {v['overhead_fraction_total'] * 100:.2f} % "
+            f"({ok} the {TARGET_FRACTION * 100:.0f} % target)"
+        )
