@@ -3,15 +3,18 @@
 One orchestrated plan (24 table-plane touch points on three rings, each reached through a via
 pose 50 mm above the surface, as an inspection cycle moves) runs over the real transports on
 loopback: Modbus TCP remote I/O for the handshake lines, Zenoh for the robot stream and the
-tracker's RTFP frames, SQLite for the records, all on the real-time clock.
+tracker's RTFP frames, SQLite for the records, all on the real-time clock. The simulators run
+in a child process (as the devices are other machines), so their work does not share the
+gateway's event loop.
 
 - gateway: the simulators are set to (near) zero device time: `SimRobot.motion_time_scale = 0`
   (LIN moves in one interpolation step, probing steps of 0.05 mm without waiting),
   `SimRobot.input_poll_period = 1 ms` (the simulated KRL sees confirmed go at once), the tracker
   at its 1000 Hz top rate and `JobTiming(stationary_time_scale=0)`. The wall time per point is
   then the gateway (orchestrator, robot link handshake, tracker master, storage commit) plus
-  the transports plus what is left of the simulators; the simulated robot's own execution
-  time (its probing loop still steps through the world model) is measured and subtracted.
+  the transports plus what is left of the simulators (the robot's 1 ms input check, the next
+  1 ms tracker cycle); the simulated robot's own execution time (its probing loop still steps
+  through the world model) is measured and subtracted.
 - device: the time the same points take on the real cell, computed from the same run's
   geometry (the actual path lengths from the robot's reported poses): LIN at the robot's
   250 mm/s (rotations at 90 deg/s), probing at 0.05 mm per 12 ms RSI cycle over the distance
@@ -37,14 +40,18 @@ import socket
 import statistics
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from gateway.clock import RealClock
 from gateway.cycles.orchestrator import CycleOrchestrator, FeatureSteps, MoveOutcome, PointStep, TrackerSample
+from gateway.io.base import DigitalIO
 from gateway.io.factory import IOConfig
+from gateway.io.lines import CONFIRMED_GO, Line
 from gateway.io.modbus_remote import ModbusRemoteIO
 from gateway.robot.factory import build_robot_side
 from gateway.robot.link import RobotLink
@@ -52,9 +59,9 @@ from gateway.robot.port import RobotLinkPort
 from gateway.robot.pose import KukaPose
 from gateway.storage import Store
 from gateway.tracker import TrackerClient, TrackerLinkConfig
-from gateway.tracker.client import master_transport
+from gateway.tracker.client import master_transport, stationary_mode
 from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
-from protocol.transforms import make_transform, rotate, to_kuka
+from protocol.transforms import from_kuka, make_transform, rotate, to_kuka
 from sim_devices.robot.robot import SimRobot
 from sim_devices.tracker import SimTracker
 from sim_devices.tracker.jobs import STATIONARY_MODES, JobTiming
@@ -155,6 +162,18 @@ def _timed_execute(robot: SimRobot, spans: list[tuple[float, float]]) -> None:
     robot._execute = timed  # type: ignore[method-assign]
 
 
+def _stamp_go_drops(io: DigitalIO, stamps: list[float]) -> None:
+    """Stamp the wall time at which the gateway starts writing confirmed go (DIG OUT 1) low."""
+    write = io.write
+
+    async def timed(line: Line, level: bool) -> None:
+        if line == CONFIRMED_GO and not level:
+            stamps.append(time.perf_counter())
+        await write(line, level)
+
+    io.write = timed  # type: ignore[method-assign]
+
+
 def _plan(world, points: list[tuple[float, float]]) -> list[PointStep]:
     normal = rotate(world.T_tracker_table, (0.0, 0.0, 1.0))
     approach = tuple(-world.direction_to_robot(normal))
@@ -170,29 +189,19 @@ def _plan(world, points: list[tuple[float, float]]) -> list[PointStep]:
 
 
 def _lin_s(a: tuple[float, ...], b: tuple[float, ...], linear_speed: float) -> float:
-    """Device time of a LIN from pose a to pose b (the controller's own profile: the slower of
-    translation and rotation)."""
-    from scipy.spatial.transform import Rotation
-
-    Ta, Tb = (make_transform_from_kuka(p) for p in (a, b))
+    """Device time of a LIN from pose a to pose b at constant speed (the slower of translation
+    and rotation; no acceleration ramps, so the real move takes at least this long)."""
+    Ta, Tb = from_kuka(*a), from_kuka(*b)
     distance = float(np.linalg.norm(Tb[:3, 3] - Ta[:3, 3]))
     angle = math.degrees((Rotation.from_matrix(Ta[:3, :3]).inv() * Rotation.from_matrix(Tb[:3, :3])).magnitude())
     return max(distance / linear_speed, angle / SimRobot.angular_speed)
 
 
-def make_transform_from_kuka(p: tuple[float, ...]) -> np.ndarray:
-    """4x4 transform of a KUKA pose tuple."""
-    from protocol.transforms import from_kuka
-
-    return from_kuka(*p)
-
-
-def device_times(home: tuple[float, ...], steps: list[PointStep], results: list, mode: str,
+def device_times(start: tuple[float, ...], steps: list[PointStep], results: list, mode: str,
                  linear_speed: float) -> list[dict[str, float]]:
     """Per point: the real cell's motion, probing and measurement time over this run's path."""
-    measure_s = 1.0 / REAL_TRACKER_RATE_HZ if mode == "touch" else STATIONARY_MODES[
-        {"standard": 0, "fast": 1, "precise": 2}[mode]][1]
-    per_point, here, moves = [], home, iter(results)
+    measure_s = 1.0 / REAL_TRACKER_RATE_HZ if mode == "touch" else STATIONARY_MODES[stationary_mode(mode)][1]
+    per_point, here, moves = [], start, iter(results)
     for step in steps:
         motion = 0.0
         for via in step.via:
@@ -238,8 +247,36 @@ def _simulators(zport: int, mport: int, origin: float, conn) -> None:
     asyncio.run(main())
 
 
-async def run_variant(n_points: int, mode: str, poll_period: float | None) -> dict[str, Any]:
-    """One zero-device-time run of the plan; gateway figures beside the computed device figures."""
+@dataclass(frozen=True)
+class Variant:
+    """One way of running the plan: the tracker measurement and the gateway's Modbus poll period."""
+
+    name: str
+    mode: str  #: "touch" or a stationary mode name
+    poll_period: float  #: ModbusRemoteIO.poll_period (cell s; the real-time clock, so wall s)
+
+
+VARIANTS = (
+    Variant("touch", "touch", ModbusRemoteIO.poll_period),
+    Variant("fast", "fast", ModbusRemoteIO.poll_period),
+    Variant("touch, poll 2 ms", "touch", 0.002),
+)
+
+
+@dataclass
+class Chunk:
+    """A slice of the plan run in one variant: its steps and where its moves and points sit."""
+
+    variant: Variant
+    steps: list[PointStep]
+    first_move: int
+    first_point: int
+    t0: float
+
+
+async def run_benchmark(n_points: int, rounds: int) -> dict[str, Any]:
+    """Run the plan in every variant on one cell, interleaved in `rounds` chunks so that the
+    load of the machine hits all variants alike; gateway figures beside the device figures."""
     clock = RealClock()
     world = World(load_world("default"))
     zport, mport = _free_port(), _free_port()
@@ -247,12 +284,18 @@ async def run_variant(n_points: int, mode: str, poll_period: float | None) -> di
     conn, child_conn = mp.Pipe()
     child = mp.get_context("spawn").Process(target=_simulators, args=(zport, mport, clock.origin, child_conn))
     child.start()
-    old_poll = ModbusRemoteIO.poll_period
-    if poll_period is not None:
-        ModbusRemoteIO.poll_period = poll_period
+    default_poll = ModbusRemoteIO.poll_period
     side = build_robot_side(IOConfig(backend="modbus", port=mport), clock, gateway_session)
+    go_drops: list[float] = []
+    _stamp_go_drops(side.io, go_drops)
     config = TrackerLinkConfig(key_prefix="cell", tracker_id="bench", offline_timeout_s=5.0, ready_timeout_s=20.0)
     client = TrackerClient(master_transport(gateway_session, config), clock, config)
+    port = TimedRobotPort(side.link)
+    tracker_port = ClientTrackerPort(client)
+    steps = _plan(world, table_points(n_points))
+    chunk_size = math.ceil(len(steps) / rounds)
+    chunks: list[Chunk] = []
+    clearance: list[float] = []
     try:
         if not await asyncio.to_thread(conn.poll, 30.0):
             raise RuntimeError("the simulators did not start within 30 s")
@@ -262,85 +305,102 @@ async def run_variant(n_points: int, mode: str, poll_period: float | None) -> di
         await side.supervisor.wait_ready(timeout=10.0)
         await side.link.wait_stream_ready()
         await client.wait_ready(timeout=20.0)
-        steps = _plan(world, table_points(n_points))
-        home = to_kuka(world.config.robot.home)
         with tempfile.TemporaryDirectory() as tmp, TimedStore(Path(tmp) / "bench.sqlite3") as store:
-            run_id = store.start_run("benchmark")
-            port = TimedRobotPort(side.link)
-            tracker_port = ClientTrackerPort(client)
-            orch = CycleOrchestrator(port, tracker_port, store, clock, run_id,
-                                     tip_in_tmac=world.p_tmac_tip, measurement=mode)
-            t0 = time.perf_counter()
-            await orch.run([FeatureSteps("table_plane", "plane", steps)], lambda f, r: None)
-            clearance = [abs(float(world.ball_clearance(np.array(p["tip_tracker"]))[0]))
-                         for p in store.points(run_id)]
-            stamps = [t0, *store.stamps]
-            commit_s = store.commit_s
+            for r in range(rounds):
+                for variant in VARIANTS:
+                    part = steps[r * chunk_size:(r + 1) * chunk_size]
+                    ModbusRemoteIO.poll_period = variant.poll_period  # read by the poll loop every cycle
+                    run_id = store.start_run("benchmark", {"variant": variant.name})
+                    orch = CycleOrchestrator(port, tracker_port, store, clock, run_id,
+                                             tip_in_tmac=world.p_tmac_tip, measurement=variant.mode)
+                    chunks.append(Chunk(variant, part, len(port.spans), len(store.stamps), time.perf_counter()))
+                    await orch.run([FeatureSteps("table_plane", "plane", part)], lambda feature, records: None)
+                    clearance += [abs(float(world.ball_clearance(np.array(p["tip_tracker"]))[0]))
+                                  for p in store.points(run_id)]
+            stamps, commit_s = store.stamps, store.commit_s
     finally:
+        ModbusRemoteIO.poll_period = default_poll
         await client.stop()
         await side.stop()
         gateway_session.close()
-        ModbusRemoteIO.poll_period = old_poll
         conn.send("stop")
         executing = conn.recv() if await asyncio.to_thread(conn.poll, 30.0) else []
         child.join(10.0)
-    wall = [b - a for a, b in itertools.pairwise(stamps)]
     moves_per_point = 1 + len(steps[0].via)
-    if len(executing) != len(port.spans) or len(port.spans) != moves_per_point * len(steps):
-        raise RuntimeError(f"{len(port.spans)} gateway moves, {len(executing)} robot moves; expected "
-                           f"{moves_per_point * len(steps)}: a move was retried or superseded, rerun")
+    if not len(executing) == len(port.spans) == moves_per_point * len(stamps) == moves_per_point * rounds * len(
+            VARIANTS) * chunk_size:
+        raise RuntimeError(f"{len(port.spans)} gateway moves, {len(executing)} robot moves, {len(stamps)} points: "
+                           "a move was retried or superseded; rerun")
 
-    def per_point(values: list[float]) -> list[float]:
-        return [sum(values[k * moves_per_point:(k + 1) * moves_per_point]) for k in range(len(steps))]
+    # Per move. "go": from the move call to the robot starting (target published, confirmed go
+    # written by FC 15, the simulated KRL's 1 ms input check); "reached": from the robot's end to
+    # the gateway dropping go (report over Zenoh, DIG IN 2 up seen by the poll); "released": from
+    # dropping go to the move's return (FC 15, the robot drops DIG IN 2, the poll sees it).
+    drops = [min(t for t in go_drops if t >= e[1]) for e in executing]
+    per_move = {
+        "sim": [b - a for a, b in executing],
+        "go": [e[0] - s[0] for s, e in zip(port.spans, executing, strict=True)],
+        "reached": [d - e[1] for d, e in zip(drops, executing, strict=True)],
+        "released": [s[1] - d for s, d in zip(port.spans, drops, strict=True)],
+    }
+    home = to_kuka(world.config.robot.home)
+    figures: dict[str, dict[str, list]] = {v.name: {} for v in VARIANTS}
+    for chunk in chunks:
+        acc = figures[chunk.variant.name]
+        n, m0, p0 = len(chunk.steps), chunk.first_move, chunk.first_point
+        ends = [chunk.t0, *stamps[p0:p0 + n]]
+        wall = [b - a for a, b in itertools.pairwise(ends)]
+        point = {key: [sum(values[m0 + k * moves_per_point:m0 + (k + 1) * moves_per_point]) for k in range(n)]
+                 for key, values in per_move.items()}
+        gateway = [w - x for w, x in zip(wall, point["sim"], strict=True)]
+        phases = {"go": point["go"], "reached": point["reached"], "released": point["released"],
+                  "tracker": tracker_port.measure_s[p0:p0 + n], "storage_commit": commit_s[p0:p0 + n]}
+        phases["orchestrator_rest"] = [gw - sum(v[k] for v in phases.values()) for k, gw in enumerate(gateway)]
+        start = home if m0 == 0 else port.results[m0 - 1].measured_tcp.as_tuple()
+        device = device_times(start, chunk.steps, port.results[m0:m0 + n * moves_per_point], chunk.variant.mode,
+                              world.config.robot.linear_speed)
+        for key, values in (("wall", wall), ("sim", point["sim"]), ("gateway", gateway), ("device", device),
+                            *((f"phase:{k}", v) for k, v in phases.items())):
+            acc.setdefault(key, []).extend(values)
+    return {"target_fraction": TARGET_FRACTION, "rounds": rounds, "max_ball_clearance_mm": max(clearance),
+            "variants": [_summarise(v, figures[v.name]) for v in VARIANTS]}
 
-    sim_exec = per_point([b - a for a, b in executing])
-    gateway = [w - s for w, s in zip(wall, sim_exec, strict=True)]
-    # Gateway phases: from move call to the robot starting (target published, confirmed go written
-    # by FC 15, the simulated KRL's 1 ms input check), from the robot's end to the move's return
-    # (report over Zenoh, DIG IN 2 up seen by the poll, go dropped, DIG IN 2 down seen).
-    go = per_point([e[0] - s[0] for s, e in zip(port.spans, executing, strict=True)])
-    release = per_point([s[1] - e[1] for s, e in zip(port.spans, executing, strict=True)])
-    phases = {"go": go, "release": release, "tracker": tracker_port.measure_s, "storage_commit": commit_s}
-    phases["orchestrator_rest"] = [gw - sum(p[k] for p in phases.values()) for k, gw in enumerate(gateway)]
-    device = device_times(home, steps, port.results, mode, world.config.robot.linear_speed)
+
+def _summarise(variant: Variant, acc: dict[str, list]) -> dict[str, Any]:
+    device = acc["device"]
     device_total = [d["total_s"] for d in device]
-    g, d = _stats(gateway), _stats(device_total)
+    g, d = _stats(acc["gateway"]), _stats(device_total)
     return {
-        "mode": mode,
-        "points": len(steps),
-        "modbus_poll_period_ms": (poll_period or old_poll) * 1000,
-        "wall_per_point_s": _stats(wall),
-        "sim_robot_execution_per_point_s": _stats(sim_exec),
+        "variant": variant.name,
+        "measurement": variant.mode,
+        "modbus_poll_period_ms": variant.poll_period * 1000,
+        "points": len(device),
+        "wall_per_point_s": _stats(acc["wall"]),
+        "sim_robot_execution_per_point_s": _stats(acc["sim"]),
         "gateway_per_point_s": g,
-        "gateway_phases_median_ms": {k: statistics.median(v) * 1000 for k, v in phases.items()},
+        "gateway_phases_median_ms": {k.removeprefix("phase:"): statistics.median(v) * 1000
+                                     for k, v in acc.items() if k.startswith("phase:")},
         "device_per_point_s": d,
         "device_breakdown_mean_s": {k: statistics.fmean(p[k] for p in device)
                                     for k in ("motion_s", "probing_s", "measurement_s")},
         "probed_mm_mean": statistics.fmean(p["probed_mm"] for p in device),
         "overhead_fraction_median": g["median"] / d["median"],
-        "overhead_fraction_total": sum(gateway) / sum(device_total),
-        "max_ball_clearance_mm": max(clearance),  # sanity: every touch lies on the surface
+        "overhead_fraction_total": sum(acc["gateway"]) / sum(device_total),
     }
-
-
-async def main(n_points: int) -> dict[str, Any]:
-    """The three variants, one after the other."""
-    variants = [await run_variant(n_points, "touch", None), await run_variant(n_points, "fast", None),
-                await run_variant(n_points, "touch", 0.002)]
-    return {"target_fraction": TARGET_FRACTION, "variants": variants}
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--points", type=int, default=24)
-    result = asyncio.run(main(parser.parse_args().points))
+    parser.add_argument("--points", type=int, default=24, help="plan points per variant")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved chunks per variant")
+    args = parser.parse_args()
+    result = asyncio.run(run_benchmark(args.points, args.rounds))
     print(json.dumps(result, indent=2))
     for v in result["variants"]:
         g, d = v["gateway_per_point_s"], v["device_per_point_s"]
         ok = "meets" if v["overhead_fraction_total"] < TARGET_FRACTION else "MISSES"
         print(
-            f"cycle [{v['mode']}, Modbus poll {v['modbus_poll_period_ms']:.0f} ms]: {v['points']} points, "
-            f"gateway {g['median'] * 1000:.1f} ms/point median (p95 {g['p95'] * 1000:.1f} ms) vs device "
-            f"{d['median']:.2f} s/point median: overhead {v['overhead_fraction_total'] * 100:.2f} % "
-            f"({ok} the {TARGET_FRACTION * 100:.0f} % target)"
+            f"cycle [{v['variant']}]: {v['points']} points, gateway {g['median'] * 1000:.1f} ms/point median "
+            f"(p95 {g['p95'] * 1000:.1f} ms) vs device {d['median']:.2f} s/point median: overhead "
+            f"{v['overhead_fraction_total'] * 100:.2f} % ({ok} the {TARGET_FRACTION * 100:.0f} % target)"
         )

@@ -333,8 +333,7 @@ async def test_stationary_time_scale_zero_completes_on_the_next_cycle(make_bench
 
     bench = make_bench(timing=JobTiming(stationary_time_scale=0.0))
     await bench.booted()
-    t0 = bench.t
-    f, _ = await run_job(bench, "STATIONARY_MEASUREMENT", (2,))  # precise: 5 s at scale 1
+    f, seen = await run_job(bench, "STATIONARY_MEASUREMENT", (2,))  # precise: 5 s = 250 cycles at scale 1
     assert f.response.status == STATUS["COMPLETED"]
-    assert bench.t - t0 <= 3 * bench.period
+    assert len(seen) <= 3  # START, PROCESSING, COMPLETED
     np.testing.assert_allclose(position_of(f), T_TRACKER_TMAC[:3, 3], atol=1e-9)
