@@ -49,6 +49,7 @@ from scipy.spatial.transform import Rotation
 
 from gateway.clock import RealClock
 from gateway.cycles.orchestrator import CycleOrchestrator, FeatureSteps, MoveOutcome, PointStep, TrackerSample
+from gateway.cycles.tracker_port import ClientTrackerPort
 from gateway.io.base import DigitalIO
 from gateway.io.factory import IOConfig
 from gateway.io.lines import CONFIRMED_GO, Line
@@ -61,7 +62,7 @@ from gateway.storage import Store
 from gateway.tracker import TrackerClient, TrackerLinkConfig
 from gateway.tracker.client import master_transport, stationary_mode
 from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
-from protocol.transforms import from_kuka, make_transform, rotate, to_kuka
+from protocol.transforms import from_kuka, rotate, to_kuka
 from sim_devices.robot.robot import SimRobot
 from sim_devices.tracker import SimTracker
 from sim_devices.tracker.jobs import STATIONARY_MODES, JobTiming
@@ -132,20 +133,19 @@ class TimedRobotPort(RobotLinkPort):
         return outcome
 
 
-class ClientTrackerPort:
-    """The orchestrator's TrackerPort over the gateway's TrackerClient."""
+class TimedTrackerPort(ClientTrackerPort):
+    """The gateway's ClientTrackerPort, timing each measurement."""
 
     def __init__(self, client: TrackerClient) -> None:
-        self.client = client
+        super().__init__(client)
         self.measure_s: list[float] = []
 
     async def measure(self, mode: str) -> TrackerSample:
-        """The cyclic sample at the touch ("touch") or a stationary measurement (mode name)."""
+        """The cyclic sample at the touch ("touch") or a stationary measurement (mode name), timed."""
         t = time.perf_counter()
-        m = await (self.client.next_valid(2.0) if mode == "touch" else self.client.stationary(mode))
-        T = make_transform(np.array(m.rotation), np.array(m.position_mm)) if m.rotation else np.eye(4)
+        sample = await super().measure(mode)
         self.measure_s.append(time.perf_counter() - t)
-        return TrackerSample(T, m.status, m.valid, None, m.cell_time)
+        return sample
 
 
 def _timed_execute(robot: SimRobot, spans: list[tuple[float, float]]) -> None:
@@ -291,7 +291,7 @@ async def run_benchmark(n_points: int, rounds: int) -> dict[str, Any]:
     config = TrackerLinkConfig(key_prefix="cell", tracker_id="bench", offline_timeout_s=5.0, ready_timeout_s=20.0)
     client = TrackerClient(master_transport(gateway_session, config), clock, config)
     port = TimedRobotPort(side.link)
-    tracker_port = ClientTrackerPort(client)
+    tracker_port = TimedTrackerPort(client)
     steps = _plan(world, table_points(n_points))
     chunk_size = math.ceil(len(steps) / rounds)
     chunks: list[Chunk] = []
