@@ -23,9 +23,10 @@ gateway's event loop.
 
 Three variants: "touch" (the cyclic sample at the touch), "fast" (a stationary measurement per
 point) and "touch, poll 2 ms" (the gateway's Modbus poll period lowered from 10 ms to 2 ms, to
-show how much of the overhead is the poll period).
+show how much of the overhead is the poll period), all on one cell and interleaved in chunks
+(`--rounds`) so the machine's load hits them alike. Figures and findings: docs/benchmarks-cycle.md.
 
-Run: .venv/bin/python benchmarks/cycle.py [--points 24]
+Run: .venv/bin/python benchmarks/cycle.py [--points 24] [--rounds 3]
 """
 
 from __future__ import annotations
