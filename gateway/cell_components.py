@@ -15,7 +15,13 @@ log = logging.getLogger(__name__)
 
 
 class ZenohSessions:
-    """The gateway's Zenoh session (connects) and, for simulated devices, theirs (listens)."""
+    """The gateway's Zenoh session (connects) and, for simulated devices, theirs (listens).
+
+    The simulated side's session runs in router mode and the gateway's in client mode, so a plant
+    system that connects to the same endpoint (as a client) reaches the gateway's plant bus through
+    the router; peers without listen endpoints would not reach each other. In production the
+    endpoint is the plant's Zenoh router.
+    """
 
     def __init__(self, endpoint: str, simulated: bool) -> None:
         self.endpoint = endpoint
@@ -26,8 +32,8 @@ class ZenohSessions:
     async def start(self) -> None:
         """Open the sessions (the simulated side first: it listens)."""
         if self.simulated:
-            self.sim = open_session(ZenohEndpoints(listen=(self.endpoint,)))
-        self.gateway = open_session(ZenohEndpoints(connect=(self.endpoint,)))
+            self.sim = open_session(ZenohEndpoints(mode="router", listen=(self.endpoint,)))
+        self.gateway = open_session(ZenohEndpoints(mode="client", connect=(self.endpoint,)))
 
     async def stop(self) -> None:
         """Close both sessions."""

@@ -24,9 +24,12 @@ from gateway.cell import Cell, build_cell, load_config
 from gateway.cycles.calibration import transform_error
 from gateway.cycles.plan import shipped_plans
 from gateway.report import write_report
-from protocol.transforms import compose, invert
+from protocol.transforms import apply, compose, invert
 
 Printer = Callable[[str], None]
+
+#: The cell of the latest `run_demo` (lets an observer, e.g. a test's plant-bus subscriber, find it).
+_last_cell: Cell | None = None
 
 
 def free_port() -> int:
@@ -100,6 +103,8 @@ async def run_demo(time_scale: float = 50.0, workdir: Path = Path("var/demo"), o
     workdir.mkdir(parents=True, exist_ok=True)
     result = DemoResult()
     cell = demo_cell(time_scale, workdir, seed)
+    global _last_cell
+    _last_cell = cell
     out(f"Starting the simulated cell (time x{time_scale:g}): tracker, Automation Interface, robot, world, "
         f"line PLC; gateway Modbus on 127.0.0.1:{cell.config.plc.port}")
     async with cell:
@@ -153,6 +158,13 @@ def _calibration_truth(cell: Cell, world: Any, registers: dict[str, Any]) -> dic
                                   ("T_robot_dkp", T["T_robot_dkp"], T_true_robot_dkp)):
         dt, dr = transform_error(measured, truth)
         rows[name] = {"translation_error_mm": dt, "rotation_error_deg": dr}
+    # T_tracker_robot's translation is its value at the robot base origin, about 1 m from where the
+    # robot works: there a 0.003 deg rotation error alone moves it 0.05 mm. What the cell uses is the
+    # mapping in the workspace: compare both transforms at the positioner (the DKP root).
+    p_robot = T_true_robot_dkp[:3, 3]
+    rows["T_tracker_robot"]["base_origin_error_mm"] = rows["T_tracker_robot"]["translation_error_mm"]
+    rows["T_tracker_robot"]["translation_error_mm"] = float(np.linalg.norm(
+        apply(T["T_tracker_robot"], p_robot) - apply(T_true_registration, p_robot)))
     return {"run_id": int(registers["RunId"]), "version": stored["version"], "transforms": rows,
             "position_rms_mm": float(registers["CalibResidualRms"]),
             "rotation_rms_deg": float(registers["CalibRotationResidual"]), "quality": stored["quality"]}
@@ -162,8 +174,10 @@ def _print_calibration(c: dict[str, Any], out: Printer) -> None:
     out(f"   Calibration version {c['version']} (run {c['run_id']}): registration residuals "
         f"{c['position_rms_mm']:.3f} mm / {c['rotation_rms_deg']:.4f} deg RMS over 30 poses")
     for name, row in c["transforms"].items():
+        where = " (at the positioner; {:.4f} mm at the robot base origin)".format(row["base_origin_error_mm"]) \
+            if "base_origin_error_mm" in row else ""
         out(f"     {name:<16} vs ground truth: {row['translation_error_mm']:.4f} mm, "
-            f"{row['rotation_error_deg']:.4f} deg")
+            f"{row['rotation_error_deg']:.4f} deg{where}")
 
 
 def _inspection_truth(cell: Cell, world: Any, registers: dict[str, Any], label: str) -> dict[str, Any]:

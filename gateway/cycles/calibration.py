@@ -56,6 +56,10 @@ class CalibrationSettings:
     c2_centre: tuple[float, float] = (180.0, 0.0)
     c2_radius: float = 8.0
     bore_probe_depth: float = 7.0
+    #: Touch points per alignment circle. The source used 8; the x axis of the table frame comes
+    #: from the two centres 180 mm apart, and 12 points bring its 1-sigma error from 0.003 to
+    #: 0.0024 deg with the AT960's noise.
+    circle_points: int = 12
     dkp_offset_mm: float = 259.0
     tip_radius_mm: float = 2.5
     #: Requested 1-sigma uncertainty of the registration translation (mm), for `poses_needed`.
@@ -92,10 +96,10 @@ def table_plan(settings: CalibrationSettings) -> InspectionPlan:
                          "count": 12, "start_deg": 15.0}},
             {"name": "c1", "type": "circle", "side": "inside",
              "pattern": {"kind": "bore", "center": [0, 0], "radius": settings.c1_radius, "heights": [depth],
-                         "count": 8, "start_deg": 22.5}},
+                         "count": settings.circle_points, "start_deg": 22.5}},
             {"name": "c2", "type": "circle", "side": "inside", "standoff_mm": 3.0,
              "pattern": {"kind": "bore", "center": [cx, cy], "radius": settings.c2_radius, "heights": [depth],
-                         "count": 8, "start_deg": 0.0}},
+                         "count": settings.circle_points, "start_deg": 0.0}},
         ],
     })
 

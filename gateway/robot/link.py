@@ -229,8 +229,13 @@ class RobotLink:
                           halts[0].cell_time if (touched and halts) else None,
                           report.pose_at_touch if touched else None)
 
+    #: No handshake wait times out in less than this much wall time (s): in scaled time a 2 s cell
+    #: timeout is 40 ms of wall time at 50x, shorter than a scheduling stall of a loaded host.
+    min_wall_timeout = 0.5
+
     async def _guarded(self, awaitable, timeout: float, what: str):
         """Await `awaitable` unless a supervisor fault or the cell-time timeout comes first."""
+        timeout = max(timeout, self.clock.to_cell(self.min_wall_timeout))
         task = asyncio.ensure_future(awaitable)
         assert self._fault is not None
         done, _ = await asyncio.wait({task, self._fault}, timeout=self.clock.to_wall(timeout),

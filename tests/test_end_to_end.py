@@ -1,0 +1,220 @@
+"""End to end over the real transports: the demo's numbers against the simulated world's truth,
+WATCHDOG loss mid-cycle, and a gateway killed mid-run and restarted.
+
+The simulated line PLC talks Modbus TCP to the gateway, the gateway reaches the simulated
+Automation Interface as a Modbus TCP I/O module and the robot and tracker over Zenoh, all on
+127.0.0.1, in scaled time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from gateway.cell import default_config_text
+from gateway.demo import DemoResult, demo_cell, run_demo
+from gateway.plc.register_map import ErrorID
+from gateway.storage import Store
+from gateway.zenoh_session import ZenohEndpoints, open_session
+from sim_devices.line_plc import SimLinePlc
+from tests.conftest import free_tcp_port
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory) -> tuple[DemoResult, list[str], list[dict], Path]:
+    """Run the whole demo once (about a minute); collect its output and the plant-bus messages."""
+    workdir = tmp_path_factory.mktemp("demo")
+    lines: list[str] = []
+    published: list[dict] = []
+
+    async def main() -> DemoResult:
+        task = asyncio.create_task(run_demo(50.0, workdir, out=lines.append, tty=False))
+        # subscribe to the plant bus as a plant system would, once the cell's endpoint exists
+        while not any("action 10" in line for line in lines):  # the cell (and its router) is up
+            await asyncio.sleep(0.01)
+        return await _with_plant_subscriber(task, published)
+
+    result = asyncio.run(main())
+    return result, lines, published, workdir
+
+
+async def _with_plant_subscriber(task: asyncio.Task, published: list[dict]) -> DemoResult:
+    import gateway.demo as demo_module
+
+    cell = demo_module._last_cell  # set by run_demo for observers like this one
+    session = open_session(ZenohEndpoints(mode="client", connect=(cell.config.tracker.endpoint,)))
+    lock = threading.Lock()
+
+    def on_sample(sample) -> None:
+        with lock:
+            published.append(json.loads(sample.payload.to_string()))
+
+    sub = session.declare_subscriber(f"{cell.config.cycles.plant_prefix}/cell/{cell.config.cycles.cell_id}/runs/*",
+                                     on_sample)
+    try:
+        return await task
+    finally:
+        sub.undeclare()
+        session.close()
+
+
+def test_calibration_recovers_the_true_transforms(demo) -> None:
+    result, _, _, _ = demo
+    for name, row in result.calibration["transforms"].items():
+        assert row["translation_error_mm"] < 0.05, name
+        assert row["rotation_error_deg"] < 0.01, name
+    assert result.calibration["position_rms_mm"] < 0.1  # robot repeatability 0.04 mm + tracker noise
+
+
+def test_inspection_values_match_ground_truth(demo) -> None:
+    result, _, _, workdir = demo
+    for inspection in result.inspections:
+        rows = {r["name"]: r for r in inspection["rows"]}
+        # Within the noise: 3 sigma of the fit's own diameter uncertainty (about 0.005 mm from 24
+        # points with the AT960's noise), and never worse than 0.02 mm.
+        with Store(workdir / "gateway.sqlite3") as store:
+            bore = {f["name"]: f["result"] for f in store.features(inspection["run_id"])}["bore"]
+        sigma_diameter = 2.0 * bore["std"]["radius_mm"]
+        assert 0.001 < sigma_diameter < 0.01
+        assert abs(rows["diameter"]["error"]) < min(3.0 * sigma_diameter, 0.02)
+        # the angle is a magnitude: noise (~0.03 deg per axis from 3 rings 9 mm apart) only adds to it
+        assert abs(rows["axis_angle"]["error"]) < 0.1
+        for name in ("thickness_min", "thickness_max", "thickness_mean"):
+            assert abs(rows[name]["error"]) < 0.05, name
+        assert inspection["thickness_point_error_max_mm"] < 0.06
+
+
+def test_good_part_passes_and_the_deviating_part_fails_on_the_right_features(demo) -> None:
+    result, _, _, _ = demo
+    good, bad = result.inspections
+    assert good["passed"] and all(good["feature_verdicts"].values())
+    assert not bad["passed"]
+    verdicts = {r["name"]: r["passed"] for r in bad["rows"]}
+    assert verdicts["axis_angle"] is False  # tilted 1.2 deg, tolerance 1 deg
+    assert verdicts["thickness_min"] is False  # 1.85 mm segment, tolerance 2 -0.1
+    assert verdicts["diameter"] is True  # 59.6 is inside 60 +-0.5
+    assert bad["feature_verdicts"] == {"pad": True, "ring_thickness": False, "bore": False}
+
+
+def test_demo_output_reports_and_plant_bus(demo) -> None:
+    result, lines, published, workdir = demo
+    text = "\n".join(lines)
+    assert "Run 2: PASS" in text and "Run 3: FAIL" in text and "point 48 of 48" in text
+    for path in result.reports:
+        assert path.read_text().startswith("<!doctype html>")
+    for path in result.reports[1:]:  # inspection reports: thickness colour map and cylinder plot
+        assert path.read_text().count("data:image/png;base64,") == 2
+    assert {m["run_id"] for m in published} >= {2, 3}
+    by_run = {m["run_id"]: m for m in published}
+    assert by_run[2]["passed"] is True and by_run[3]["passed"] is False
+    with Store(workdir / "gateway.sqlite3") as store:
+        assert [r.status for r in store.runs()][:3] == ["failed", "passed", "done"]
+        assert len(store.points(2)) == 48 and all(len(bytes.fromhex(p["raw_frame"])) == 88
+                                                  for p in store.points(2))
+
+
+async def test_watchdog_loss_mid_inspection_aborts_records_and_holds_robot_ready(tmp_path) -> None:
+    cell = demo_cell(50.0, tmp_path)
+    async with cell:
+        plc = SimLinePlc("127.0.0.1", cell.config.plc.port, clock=cell.clock)
+        plc.ready_timeout_s = 120.0
+        async with plc:
+            calibration = await plc.run_cycle(10)
+            assert calibration.done
+            seen = []
+
+            def cut(point: int, points: int, feature: int) -> None:
+                seen.append(point)
+                if point >= 5:
+                    cell.devices.sim.interface.watchdog_forced_low = True
+
+            outcome = await plc.run_cycle(11, {"PlanNumber": 1}, on_progress=cut)
+            assert outcome.error and outcome.error_id == ErrorID.CYCLE_ABORTED
+            run_id = int(outcome.results["RunId"])
+            run = cell.store.run(run_id)
+            assert run.status == "aborted" and "WATCHDOG" in run.reason
+            assert 5 <= len(cell.store.points(run_id)) < 48  # everything measured before the loss is kept
+            assert any("WATCHDOG" in e["message"] for e in cell.store.events(run_id))
+            flags = await plc.flags()
+            assert not flags.robot_ready  # held 0 until the condition clears and a reset is requested
+            cell.devices.sim.interface.watchdog_forced_low = False
+            await asyncio.sleep(0.5)
+            assert not (await plc.flags()).robot_ready
+            await plc.start_action(90, wait_ready=False)  # fault reset is accepted while RobotReady is 0
+            reset = await plc.finish_action(90)
+            assert reset.done, reset
+            await plc.wait_for(lambda f: f.robot_ready, 60.0, "RobotReady after reset")
+
+
+def _config_file(tmp_path: Path) -> tuple[Path, int]:
+    port = free_tcp_port()
+    text = (default_config_text()
+            .replace("time_scale = 1.0", "time_scale = 50.0")
+            .replace("port = 5020", f"port = {port}")
+            .replace("port = 5021", f"port = {free_tcp_port()}")
+            .replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_tcp_port()}")
+            .replace('path = "var/gateway.sqlite3"', f'path = "{tmp_path / "gateway.sqlite3"}"'))
+    path = tmp_path / "cell.toml"
+    path.write_text(text)
+    return path, port
+
+
+def _start_gateway(config: Path) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, "-m", "gateway", "up", "--config", str(config)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 60
+    for line in proc.stdout:
+        if "gateway up: Modbus TCP" in line:
+            return proc
+        if time.monotonic() > deadline:
+            break
+    proc.kill()
+    raise AssertionError("gateway up did not start")
+
+
+def _points(db: Path, run_id: int) -> int:
+    with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
+        return int(con.execute("SELECT COUNT(*) FROM points WHERE run_id = ?", (run_id,)).fetchone()[0])
+
+
+async def test_killed_gateway_keeps_every_committed_point_and_marks_the_run_aborted(tmp_path) -> None:
+    config, port = _config_file(tmp_path)
+    db = tmp_path / "gateway.sqlite3"
+    proc = _start_gateway(config)
+    try:
+        from gateway.clock import ScaledClock
+
+        plc = SimLinePlc("127.0.0.1", port, clock=ScaledClock(50.0))
+        plc.ready_timeout_s = 120.0
+        async with plc:
+            assert (await plc.run_cycle(10)).done
+            await plc.start_action(11, {"PlanNumber": 1})
+            while _points(db, 2) < 10:
+                await asyncio.sleep(0.05)
+        committed = _points(db, 2)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert Store(db).run(2).status == "running"  # nobody had the chance to close it
+    proc = _start_gateway(config)  # the restart recovers it
+    try:
+        with Store(db) as store:
+            run = store.run(2)
+            assert run.status == "aborted" and "restarted" in run.reason
+            assert len(store.points(2)) >= committed
+            assert store.run(1).status == "done" and store.calibration() is not None
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=30)
