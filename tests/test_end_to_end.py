@@ -16,7 +16,6 @@ import sqlite3
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -172,14 +171,20 @@ def _config_file(tmp_path: Path) -> tuple[Path, int]:
 def _start_gateway(config: Path) -> subprocess.Popen:
     proc = subprocess.Popen([sys.executable, "-m", "gateway", "up", "--config", str(config)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    deadline = time.monotonic() + 60
-    for line in proc.stdout:
-        if "gateway up: Modbus TCP" in line:
-            return proc
-        if time.monotonic() > deadline:
-            break
-    proc.kill()
-    raise AssertionError("gateway up did not start")
+    proc.output = []  # type: ignore[attr-defined]
+    ready = threading.Event()
+
+    def drain() -> None:  # keep reading, so a chatty gateway never blocks on a full pipe
+        for line in proc.stdout:
+            proc.output.append(line)  # type: ignore[attr-defined]
+            if "gateway up: Modbus TCP" in line:
+                ready.set()
+
+    threading.Thread(target=drain, daemon=True).start()
+    if not ready.wait(60):
+        proc.kill()
+        raise AssertionError("gateway up did not start: " + "".join(proc.output[-20:]))  # type: ignore[attr-defined]
+    return proc
 
 
 def _points(db: Path, run_id: int) -> int:
@@ -217,4 +222,8 @@ async def test_killed_gateway_keeps_every_committed_point_and_marks_the_run_abor
             assert store.run(1).status == "done" and store.calibration() is not None
     finally:
         proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=30)
+        try:
+            proc.wait(timeout=90)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise AssertionError("gateway up did not stop on SIGTERM: " + "".join(proc.output[-20:])) from None
