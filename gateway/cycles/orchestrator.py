@@ -241,7 +241,8 @@ class CycleOrchestrator:
             self.plan_done()
             return self.records
         except asyncio.CancelledError:
-            reason = self._abort_reason or "cycle cancelled"
+            reason = self._abort_reason or ("cycle cancelled by its caller (the PLC action's timeout ran out, "
+                                            "or the gateway is stopping)")
             self._enter_aborted(reason)
             raise CycleAborted(reason) from None
         except CycleAborted as exc:
