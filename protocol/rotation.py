@@ -131,7 +131,7 @@ def kuka_abc_to_matrix(a_deg: float, b_deg: float, c_deg: float) -> Matrix3:
     return rot_z(math.radians(a_deg)) @ rot_y(math.radians(b_deg)) @ rot_x(math.radians(c_deg))
 
 
-def _wrap_deg(angle: float) -> float:
+def wrap_deg(angle: float) -> float:
     """Wrap an angle to (-180, 180]."""
     wrapped = math.fmod(angle + 180.0, 360.0)
     if wrapped <= 0.0:
@@ -151,15 +151,15 @@ def matrix_to_kuka_abc_solutions(R: ArrayLike) -> list[tuple[float, float, float
         # B = +90: R = Rz(A - C) Ry(90); B = -90: R = Rz(A + C) Ry(-90). Choose C = 0.
         if sin_b > 0:
             a = math.atan2(m[1, 2], m[0, 2])  # R[0:2, 2] = (cos(A-C), sin(A-C))
-            return [(_wrap_deg(math.degrees(a)), 90.0, 0.0)]
+            return [(wrap_deg(math.degrees(a)), 90.0, 0.0)]
         a = math.atan2(-m[1, 2], -m[0, 2])  # R[0:2, 2] = -(cos(A+C), sin(A+C))
-        return [(_wrap_deg(math.degrees(a)), -90.0, 0.0)]
+        return [(wrap_deg(math.degrees(a)), -90.0, 0.0)]
     a1 = math.atan2(m[1, 0], m[0, 0])
     b1 = math.atan2(sin_b, cos_b)
     c1 = math.atan2(m[2, 1], m[2, 2])
     first = (math.degrees(a1), math.degrees(b1), math.degrees(c1))
     second = (first[0] + 180.0, 180.0 - first[1], first[2] + 180.0)
-    return [tuple(_wrap_deg(v) for v in sol) for sol in (first, second)]  # type: ignore[misc]
+    return [tuple(wrap_deg(v) for v in sol) for sol in (first, second)]  # type: ignore[misc]
 
 
 def matrix_to_kuka_abc(R: ArrayLike) -> tuple[float, float, float]:

@@ -28,6 +28,7 @@ from gateway.cycles.orchestrator import FeatureSteps, PointRecord, PointStep
 from gateway.cycles.paths import feature_targets
 from gateway.cycles.plan import InspectionPlan, plan_from_dict
 from gateway.metrology import plane_axis_centre, poses_needed, register_robot_tracker
+from protocol.rotation import wrap_deg
 from protocol.transforms import compose, from_kuka, invert, rotation_angle_deg
 
 Pose = tuple[float, float, float, float, float, float]
@@ -75,12 +76,8 @@ def registration_poses(settings: CalibrationSettings) -> list[Pose]:
     for _ in range(settings.n_poses):
         x, y, z = centre + rng.uniform(-1.0, 1.0, 3) * half
         a, b, c = np.array(settings.orientation) + rng.uniform(-1.0, 1.0, 3) * spread
-        poses.append((float(x), float(y), float(z), _wrap(a), float(b), _wrap(c)))
+        poses.append((float(x), float(y), float(z), wrap_deg(float(a)), float(b), wrap_deg(float(c))))
     return poses
-
-
-def _wrap(angle: float) -> float:
-    return float((angle + 180.0) % 360.0 - 180.0)
 
 
 def table_plan(settings: CalibrationSettings) -> InspectionPlan:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gateway.cycles.plan import Feature, InspectionPlan
+from protocol.rotation import wrap_deg
 from protocol.transforms import apply, rotate
 
 # segment index (0 = +x, counter-clockwise in 45 deg steps) -> (sign of dB, sign of dC)
@@ -80,7 +81,7 @@ def feature_targets(plan: InspectionPlan, feature: Feature, T_robot_part: NDArra
         standoff = plan.standoff_mm if feature.standoff_mm is None else feature.standoff_mm
         start = contact - standoff * approach
         d_b, d_c = tilt_offsets(surface, centre_robot, feature.side, plan.tilt_deg)
-        orientation = (a0, b0 + d_b, _wrap(c0 + d_c))
+        orientation = (a0, b0 + d_b, wrap_deg(c0 + d_c))
         pose = (float(start[0]), float(start[1]), float(start[2]), *orientation)
         above = start + (plan.clearance_mm - float((start - T_robot_part[:3, 3]) @ up_robot)) * up_robot
         via = ((float(above[0]), float(above[1]), float(above[2]), *orientation),)
@@ -91,8 +92,3 @@ def feature_targets(plan: InspectionPlan, feature: Feature, T_robot_part: NDArra
 def plan_targets(plan: InspectionPlan, T_robot_part: NDArray[np.float64]) -> list[ProbeTarget]:
     """Probe targets of the whole plan, feature by feature."""
     return [t for f in plan.features for t in feature_targets(plan, f, T_robot_part)]
-
-
-def _wrap(angle_deg: float) -> float:
-    wrapped = math.fmod(angle_deg + 180.0, 360.0)
-    return (wrapped + 360.0 if wrapped <= 0 else wrapped) - 180.0
