@@ -74,6 +74,8 @@ class DigitalIO(ABC):
         self._link_reason = "not started"
         self._loop: asyncio.AbstractEventLoop | None = None
         self._started = False
+        #: How many `wait_for_edge` calls are waiting now (a polling backend may poll faster then).
+        self._edge_waiters = 0
 
     # -- lifecycle ---------------------------------------------------------------------------
     async def start(self) -> None:
@@ -195,6 +197,8 @@ class DigitalIO(ABC):
                 future.set_result(event)
 
         remove = self.add_edge_listener(on_edge)
+        self._edge_waiters += 1
+        self._edge_awaited()
         try:
             return await self.clock.wait_for(future, timeout)
         except TimeoutError:
@@ -203,7 +207,11 @@ class DigitalIO(ABC):
                 f"{line} did not go {state} within {timeout:g} s (cell time); check the wiring and the robot program"
             ) from None
         finally:
+            self._edge_waiters -= 1
             remove()
+
+    def _edge_awaited(self) -> None:  # noqa: B027 - an optional hook, not abstract
+        """Hook: somebody started waiting for an input edge (a polling backend reads at once)."""
 
     # -- for backends ------------------------------------------------------------------------
     def _publish_inputs(self, image: int, cell_time: float | None = None) -> None:

@@ -33,6 +33,10 @@ class ModbusRemoteIO(DigitalIO):
 
     #: Cell seconds between two reads of the input image.
     poll_period = 0.01
+    #: ... while the gateway waits for a handshake edge (DIG IN 2 after go, ...): read at once and
+    #: then as often as `min_wall_period` allows, so an edge is seen within ~2 ms instead of a
+    #: whole poll period. Idle lines are read at `poll_period` only.
+    fast_poll_period = 0.0
     #: Cell seconds a request may take before the module counts as not answering.
     response_timeout = 0.5
     #: Cell seconds between reconnect attempts while the link is down.
@@ -50,6 +54,17 @@ class ModbusRemoteIO(DigitalIO):
         self._client: AsyncModbusTcpClient | None = None
         self._task: asyncio.Task[None] | None = None
         self._lock = asyncio.Lock()
+        self._wake = asyncio.Event()
+
+    def _edge_awaited(self) -> None:
+        self._wake.set()
+
+    async def _pause(self) -> None:
+        """Wait until the next read: a poll period, shorter while an edge is awaited."""
+        period = self.fast_poll_period if self._edge_waiters else self.poll_period
+        self._wake.clear()
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._wake.wait(), max(self.min_wall_period, self.clock.to_wall(period)))
 
     def _new_client(self) -> AsyncModbusTcpClient:
         timeout = max(self.min_wall_timeout, self.clock.to_wall(self.response_timeout))
@@ -86,7 +101,7 @@ class ModbusRemoteIO(DigitalIO):
                 await self._sleep(self.reconnect_period)
                 continue
             self._publish_inputs(image)
-            await self._sleep(self.poll_period)
+            await self._pause()
 
     async def _connect(self) -> bool:
         if self._client is not None:
