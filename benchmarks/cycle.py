@@ -126,10 +126,10 @@ class TimedRobotPort(RobotLinkPort):
         super().__init__(link)
         self.spans: list[tuple[float, float]] = []
 
-    async def move(self, pose, approach, probing) -> MoveOutcome:
+    async def move(self, pose, approach, probing, via=()) -> MoveOutcome:
         """One move, timed."""
         t = time.perf_counter()
-        outcome = await super().move(pose, approach, probing)
+        outcome = await super().move(pose, approach, probing, via)
         self.spans.append((t, time.perf_counter()))
         return outcome
 
@@ -205,9 +205,9 @@ def device_times(start: tuple[float, ...], steps: list[PointStep], results: list
     per_point, here, moves = [], start, iter(results)
     for step in steps:
         motion = 0.0
-        for via in step.via:
+        for via in step.via:  # passed without a stop, inside the same move
             motion += _lin_s(here, via, linear_speed)
-            here = next(moves).measured_tcp.as_tuple()
+            here = via
         motion += _lin_s(here, step.pose, linear_speed)
         probe = next(moves)
         here = probe.measured_tcp.as_tuple()
@@ -327,7 +327,7 @@ async def run_benchmark(n_points: int, rounds: int) -> dict[str, Any]:
         conn.send("stop")
         executing = conn.recv() if await asyncio.to_thread(conn.poll, 30.0) else []
         child.join(10.0)
-    moves_per_point = 1 + len(steps[0].via)
+    moves_per_point = 1  # via poses travel inside the point's one move
     if not len(executing) == len(port.spans) == moves_per_point * len(stamps) == moves_per_point * rounds * len(
             VARIANTS) * chunk_size:
         raise RuntimeError(f"{len(port.spans)} gateway moves, {len(executing)} robot moves, {len(stamps)} points: "

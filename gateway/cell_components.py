@@ -131,14 +131,14 @@ class LazyRobotPort:
     def __init__(self, component: RobotSideComponent) -> None:
         self.component = component
 
-    async def move(self, pose: Any, approach: Any, probing: bool) -> Any:
+    async def move(self, pose: Any, approach: Any, probing: bool, via: tuple[Any, ...] = ()) -> Any:
         """Delegate to gateway.robot.port.RobotLinkPort."""
         from gateway.errors import GatewayError
         from gateway.robot.port import RobotLinkPort
 
         if self.component.side is None:
             raise GatewayError("robot side not started")
-        return await RobotLinkPort(self.component.side.link).move(pose, approach, probing)
+        return await RobotLinkPort(self.component.side.link).move(pose, approach, probing, via)
 
 
 class StoreComponent:

@@ -103,7 +103,8 @@ class RobotPort(Protocol):
     """The robot side of a point: stream, confirmed go, wait for touch / reached."""
 
     async def move(self, pose: tuple[float, float, float, float, float, float],
-                   approach: NDArray[np.float64] | None, probing: bool) -> MoveOutcome: ...
+                   approach: NDArray[np.float64] | None, probing: bool,
+                   via: tuple[tuple[float, float, float, float, float, float], ...] = ()) -> MoveOutcome: ...
 
 
 class TrackerPort(Protocol):
@@ -122,7 +123,7 @@ class PointStep:
     approach: NDArray[np.float64] | None = None
     probing: bool = True
     ring: int = 0
-    #: Poses passed before `pose` (no probing, no measurement), e.g. a retract above the part.
+    #: Poses passed on the way to `pose` without a stop (a retract above the part, ...).
     via: tuple[tuple[float, float, float, float, float, float], ...] = ()
 
 
@@ -277,12 +278,7 @@ class CycleOrchestrator:
 
     async def _try_point(self, step: PointStep, attempt: int, measurement: str) -> PointRecord | str:
         try:
-            for via in step.via:
-                passed = await self.robot.move(via, None, False)
-                if not passed.reached:
-                    self.robot_failed()
-                    return f"via pose not reached ({passed.detail})"
-            move = await self.robot.move(step.pose, step.approach, step.probing)
+            move = await self.robot.move(step.pose, step.approach, step.probing, step.via)
         except GatewayError as exc:
             self.robot_failed()
             return f"robot: {exc}"

@@ -164,9 +164,10 @@ class RobotLink:
     # -- the move ------------------------------------------------------------------------------
     async def move_to(
         self, pose: KukaPose, approach: tuple[float, float, float] | None = None, probing: bool = False,
-        timeout: float | None = None,
+        timeout: float | None = None, via: tuple[KukaPose, ...] = (),
     ) -> MoveResult:
-        """Move the TCP (probe tip) to `pose` (robot base frame); probe along `approach` if `probing`."""
+        """Move the TCP (probe tip) to `pose` (robot base frame) through the `via` poses (no stop
+        there); probe along `approach` if `probing`."""
         if self.state != "idle":
             raise RobotLinkError(f"a move is already running (robot link is {self.state}); wait for it to finish")
         if probing and approach is None:
@@ -190,7 +191,7 @@ class RobotLink:
             report_future: asyncio.Future[RobotReport] = asyncio.get_running_loop().create_future()
             self._reports[seq] = report_future
             assert self._publisher is not None, "RobotLink.start() was not called"
-            self._publisher.put(encode_target(seq, pose, approach, probing))
+            self._publisher.put(encode_target(seq, pose, approach, probing, via))
             await self.io.write(CONFIRMED_GO, True)
             await self.go_given()
             budget = timeout if timeout is not None else self.move_timeout

@@ -34,11 +34,13 @@ class RobotReport:
     pose_at_touch: KukaPose | None = None
 
 
-def encode_target(seq: int, pose: KukaPose, approach: tuple[float, float, float] | None, probing: bool) -> bytes:
-    """A target message."""
+def encode_target(seq: int, pose: KukaPose, approach: tuple[float, float, float] | None, probing: bool,
+                  via: tuple[KukaPose, ...] = ()) -> bytes:
+    """A target message (`via`: poses passed on the way without a stop)."""
     return json.dumps({
         "seq": seq, "pose": list(pose.as_tuple()),
         "approach": None if approach is None else [float(v) for v in approach], "probing": bool(probing),
+        "via": [list(v.as_tuple()) for v in via],
     }).encode()
 
 

@@ -46,6 +46,8 @@ class RobotTarget:
     pose: tuple[float, float, float, float, float, float]  #: KUKA X, Y, Z, A, B, C of T_robot_tip
     approach: tuple[float, float, float] | None = None  #: direction of the probing move (robot frame)
     probing: bool = False
+    #: Poses passed on the way without a stop or a handshake (KRL: LIN ... C_DIS approximation).
+    via: tuple[tuple[float, float, float, float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -180,10 +182,15 @@ class SimRobot:
 
     async def _execute(self, target: RobotTarget) -> MoveReport:
         T_goal = from_kuka(*target.pose)
-        if not self.reachable(T_goal):
-            return self._report(target, "rejected", message="target out of reach of the KR 8 R1620")
+        T_vias = [from_kuka(*v) for v in target.via]
+        if not all(self.reachable(T) for T in (*T_vias, T_goal)):
+            return self._report(target, "rejected", message="target (or a via pose) out of reach of the KR 8 R1620")
         if target.probing and target.approach is None:
             return self._report(target, "rejected", message="a probing move needs an approach direction")
+        for T_via in T_vias:
+            status, touch = await self._lin(T_via, stop=False)
+            if status != "reached":
+                return self._report(target, status, touch, self.stopped_reason)
         status, touch = await self._lin(T_goal)
         if status != "reached" or not target.probing:
             return self._report(target, status, touch, self.stopped_reason)
@@ -193,7 +200,7 @@ class SimRobot:
             report = replace(report, pose_at_touch=self._touch_pose)
         return report
 
-    async def _lin(self, T_goal: Transform) -> tuple[str, float | None]:
+    async def _lin(self, T_goal: Transform, stop: bool = True) -> tuple[str, float | None]:
         T_start = self.T_robot_tip.copy()
         distance = float(np.linalg.norm(T_goal[:3, 3] - T_start[:3, 3]))
         rotations = Rotation.from_matrix(np.stack([T_start[:3, :3], T_goal[:3, :3]]))
@@ -223,6 +230,8 @@ class SimRobot:
             t_next += self.cycle * self.motion_time_scale
             await self.clock.sleep_until(t_next)
         self.T_robot_tip = T_goal.copy()
+        if not stop:  # passing a via pose: no stop, the path goes on
+            return "reached", None
         self._draw_jitter()  # the stop point scatters within the repeatability
         self._update_world()
         self.stopped_reason = ""

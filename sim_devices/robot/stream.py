@@ -34,7 +34,10 @@ def decode_target(payload: bytes) -> RobotTarget:
     approach_t = None if approach is None else tuple(float(v) for v in approach)
     if approach_t is not None and len(approach_t) != 3:
         raise ValueError("approach needs 3 numbers")
-    return RobotTarget(int(doc["seq"]), pose, approach_t, bool(doc.get("probing", False)))  # type: ignore[arg-type]
+    via = tuple(tuple(float(v) for v in p) for p in doc.get("via") or ())
+    if any(len(p) != 6 for p in via):
+        raise ValueError("every via pose needs 6 numbers")
+    return RobotTarget(int(doc["seq"]), pose, approach_t, bool(doc.get("probing", False)), via)  # type: ignore[arg-type]
 
 
 def encode_report(report: MoveReport) -> bytes:

@@ -31,7 +31,7 @@ class ScriptedRobot:
         self.calls = 0
         self.hang_at = hang_at
 
-    async def move(self, pose, approach, probing):
+    async def move(self, pose, approach, probing, via=()):
         self.calls += 1
         if self.hang_at == self.calls:
             await asyncio.sleep(3600)
@@ -128,7 +128,7 @@ def test_every_table_transition_is_exercised_somewhere() -> None:
 
 async def test_robot_failure_and_reset(store) -> None:
     class FailingRobot:
-        async def move(self, pose, approach, probing):
+        async def move(self, pose, approach, probing, via=()):
             raise GatewayError("robot program not active (DIG IN 1 low)")
 
     orch, _run_id, states = make(store, FailingRobot(), ScriptedTracker(), retries=0)
