@@ -86,7 +86,7 @@ def table_plan(settings: CalibrationSettings) -> InspectionPlan:
     depth = -settings.bore_probe_depth
     return plan_from_dict({
         "plan": {"name": "dkp-table", "number": 0, "tip_radius_mm": settings.tip_radius_mm, "standoff_mm": 10.0,
-                 "tilt_deg": 0.0, "clearance_mm": 40.0},
+                 "tilt_deg": 0.0, "clearance_mm": 60.0},
         "features": [
             {"name": "table_plane", "type": "plane", "side": "outside", "approach": [0, 0, -1],
              "pattern": {"kind": "circle", "center": [0, 0, 0], "radius": settings.table_points_radius,

@@ -17,11 +17,12 @@ the feature centre (within 1 mm) are not tilted.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gateway.cycles.orchestrator import FeatureSteps
 from gateway.cycles.plan import Feature, InspectionPlan
 from protocol.rotation import wrap_deg
 from protocol.transforms import apply, rotate
@@ -42,6 +43,9 @@ def tilt_offsets(point_part: NDArray[np.float64], centre_part: NDArray[np.float6
     sign_b, sign_c = _SEGMENT_TILTS[segment]
     flip = -1.0 if side == "inside" else 1.0
     return flip * sign_b * tilt_deg, flip * sign_c * tilt_deg
+
+
+Pose = tuple[float, float, float, float, float, float]
 
 
 @dataclass(frozen=True)
@@ -92,3 +96,26 @@ def feature_targets(plan: InspectionPlan, feature: Feature, T_robot_part: NDArra
 def plan_targets(plan: InspectionPlan, T_robot_part: NDArray[np.float64]) -> list[ProbeTarget]:
     """Probe targets of the whole plan, feature by feature."""
     return [t for f in plan.features for t in feature_targets(plan, f, T_robot_part)]
+
+
+def chain_retracts(features: list[FeatureSteps], start_tcp: Pose | None = None) -> list[FeatureSteps]:
+    """Prefix each step's vias with a retract from where the previous point left the robot.
+
+    The previous point ends with the probe resting on the surface, `standoff` past its start pose;
+    the retract goes to the previous start pose's x, y at this step's clearance height (straight up
+    for a vertical approach, back to the middle and up in a bore), so the crossing never cuts
+    through a wall of the part. `start_tcp` is where the robot stands before the first point.
+    """
+    previous = start_tcp
+    out = []
+    for feature in features:
+        steps = []
+        for step in feature.steps:
+            if previous is not None and step.via:
+                height = step.via[0][2]
+                retract = (previous[0], previous[1], max(previous[2], height), *step.via[0][3:])
+                step = replace(step, via=(retract, *step.via))
+            steps.append(step)
+            previous = step.pose
+        out.append(replace(feature, steps=steps))
+    return out

@@ -34,7 +34,7 @@ from gateway.cycles.orchestrator import (
     RobotPort,
     TrackerPort,
 )
-from gateway.cycles.paths import feature_targets
+from gateway.cycles.paths import chain_retracts, feature_targets
 from gateway.cycles.plan import InspectionPlan
 from gateway.errors import GatewayError
 from gateway.plant_bus import PlantBus
@@ -86,6 +86,8 @@ class MeasurementService:
     tip_in_tmac: NDArray[np.float64] = field(default_factory=lambda: np.array([0.0, 0.0, -130.0]))
     retries: int = 1
     current: CycleOrchestrator | None = None
+    #: Where the robot's TCP stood after the last point of the last cycle (None: at home, in free space).
+    last_tcp: tuple[float, float, float, float, float, float] | None = None
 
     def abort(self, reason: str) -> None:
         """Abort the running cycle (WATCHDOG loss, I/O link loss ...) with a recorded reason."""
@@ -100,6 +102,10 @@ class MeasurementService:
 
     def _finish(self, run_id: int, kind: str, status: str, summary: dict[str, Any],
                 reason: str | None = None) -> CycleOutcome:
+        if self.current is not None:  # remember where the robot was left, for the next cycle's retract
+            done = [r for recs in self.current.records.values() for r in recs]
+            if done:
+                self.last_tcp = done[-1].step.pose
         self.store.finish_run(run_id, status, summary, reason)
         outcome = CycleOutcome(run_id, kind, status, summary, reason)
         if self.plant_bus is not None:
@@ -116,7 +122,7 @@ class MeasurementService:
         if self.plant_bus is not None:
             self.plant_bus.set_state(state="calibrating", run_id=run_id)
         # Registration poses measure the T-Mac itself; touches measure the ball centre.
-        features = calibration_features(settings)
+        features = chain_retracts(calibration_features(settings), self.last_tcp)
         orchestrator = self._orchestrator(run_id, settings.measurement, self.tip_in_tmac, progress)
         try:
             records = await orchestrator.run(features, lambda f, recs: None)
@@ -134,9 +140,9 @@ class MeasurementService:
     # -- inspection -------------------------------------------------------------------------
     def inspection_features(self, plan: InspectionPlan, T_robot_part: NDArray[np.float64]) -> list[FeatureSteps]:
         """The plan's probe targets as orchestrator steps."""
-        return [FeatureSteps(f.name, f.type, [
+        return chain_retracts([FeatureSteps(f.name, f.type, [
             PointStep(t.feature, t.seq, t.start_pose, t.approach_robot, True, t.ring, t.via_poses)
-            for t in feature_targets(plan, f, T_robot_part)]) for f in plan.features]
+            for t in feature_targets(plan, f, T_robot_part)]) for f in plan.features], self.last_tcp)
 
     async def inspect(self, plan_number: int, progress: ProgressCallback | None = None) -> CycleOutcome:
         """Run an inspection plan against the latest calibration."""

@@ -223,6 +223,8 @@ class RobotLink:
             raise RobotLinkError(f"move {seq} failed: {exc}") from exc
         finally:
             self._reports.pop(seq, None)
+        if report.status == "collision":  # a stop, handshake completed, but not a measurement
+            raise RobotLinkError(f"robot stopped move {seq}: {report.message or 'HALT fell while positioning'}")
         halts = [e for e in self.supervisor.halt_events if e.falling and e.cell_time >= t_start]
         touched = report.status == "touched"
         return MoveResult(seq, report.status, True, touched, report.touch_cell_time if touched else None,

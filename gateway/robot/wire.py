@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from gateway.robot.pose import KukaPose
 
 #: Statuses a robot report can carry.
-REPORT_STATUSES = ("reached", "touched", "probe_timeout", "aborted", "rejected")
+REPORT_STATUSES = ("reached", "touched", "probe_timeout", "collision", "aborted", "rejected")
 
 
 class RobotWireError(ValueError):

@@ -55,7 +55,7 @@ class MoveReport:
     """What the robot reports after a move (published before $OUT[3] rises)."""
 
     seq: int
-    status: str  #: "reached", "touched", "probe_timeout", "aborted", "rejected"
+    status: str  #: "reached", "touched", "probe_timeout", "collision", "aborted", "rejected"
     pose_act_mes: tuple[float, float, float, float, float, float]
     cell_time: float
     touch_cell_time: float | None = None
@@ -220,7 +220,7 @@ class SimRobot:
             resting = resting and not self.ai.halt
             if not self.ai.halt and not self.ignore_halt and not resting:
                 self.stopped_reason = "HALT fell during a positioning move (collision)"
-                return "touched", self.clock.now()
+                return "collision", self.clock.now()
             s = k / steps
             T = np.eye(4)
             T[:3, :3] = slerp([s]).as_matrix()[0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -83,3 +84,22 @@ def test_thickness_needs_an_earlier_reference(tmp_path) -> None:
             {"name": "t", "type": "thickness", "reference": "pad", "approach": [0, 0, -1], "points": [[0, 0, 0]]}]})
     with pytest.raises(InputDataError, match="cannot read"):
         load_plan(tmp_path / "missing.toml")
+
+
+def test_chain_retracts_leave_each_point_straight_up_before_crossing() -> None:
+    from gateway.cycles.orchestrator import FeatureSteps, PointStep
+    from gateway.cycles.paths import chain_retracts
+
+    plan = shipped_plans()[1]
+    T_robot_part = from_kuka(800.0, -200.0, 300.0, 90.0, 0.0, 0.0)
+    features = [FeatureSteps(f.name, f.type, [PointStep(t.feature, t.seq, t.start_pose, t.approach_robot, True,
+                                                        t.ring, t.via_poses) for t in feature_targets(plan, f,
+                                                                                                      T_robot_part)])
+                for f in plan.features]
+    chained = chain_retracts(features, start_tcp=(700.0, 0.0, 1000.0, 180.0, 0.0, 0.0))
+    steps = [s for f in chained for s in f.steps]
+    assert steps[0].via[0][:3] == (700.0, 0.0, 1000.0)  # from home: already above the clearance
+    for previous, step in itertools.pairwise(steps):
+        retract, above = step.via
+        assert retract[:2] == previous.pose[:2] and retract[2] == pytest.approx(300.0 + plan.clearance_mm)
+        assert above[:2] == step.pose[:2] and above[2] == retract[2]

@@ -159,7 +159,7 @@ async def test_next_move_lifts_off_after_a_touch_but_a_new_contact_is_a_collisio
         above = h.world.to_robot(h.world.table_point(-120.0, -60.0))
         await h.move(RobotTarget(5, (*(float(v) for v in above + [0.0, 0.0, 20.0]), 180.0, 0.0, 0.0)))
         crash = await h.move(RobotTarget(6, (*(float(v) for v in above - [0.0, 0.0, 5.0]), 180.0, 0.0, 0.0)))
-        assert crash.status == "touched" and "collision" in crash.message
+        assert crash.status == "collision" and "collision" in crash.message
     finally:
         await _close(h)
 
