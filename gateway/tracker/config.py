@@ -41,6 +41,8 @@ class TrackerLinkConfig:
     #: ... but never less than this much wall time (s): in scaled time a 1 s cell timeout is 20 ms of
     #: wall time at 50x, shorter than a scheduling stall of a loaded host. 0 = no floor.
     offline_min_wall_s: float = 0.0
+    #: Likewise the floor (wall s) of every state timeout of the master machine. 0 = no floor.
+    timeout_min_wall_s: float = 0.0
     #: How long a command waits for the master to be idle (link up, slave initialized) (cell s).
     ready_timeout_s: float = 5.0
     #: Timeout of each waiting state of the master machine (cell s); see DEFAULT_STATE_TIMEOUTS.
