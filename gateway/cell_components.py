@@ -130,15 +130,19 @@ class LazyRobotPort:
 
     def __init__(self, component: RobotSideComponent) -> None:
         self.component = component
+        self._port: Any = None
 
     async def move(self, pose: Any, approach: Any, probing: bool, via: tuple[Any, ...] = ()) -> Any:
-        """Delegate to gateway.robot.port.RobotLinkPort."""
+        """Delegate to gateway.robot.port.RobotLinkPort (one per started robot link)."""
         from gateway.errors import GatewayError
         from gateway.robot.port import RobotLinkPort
 
         if self.component.side is None:
             raise GatewayError("robot side not started")
-        return await RobotLinkPort(self.component.side.link).move(pose, approach, probing, via)
+        if self._port is None or self._port.link is not self.component.side.link:
+            self._port = RobotLinkPort(self.component.side.link)
+        self._port.results.clear()  # the port's move history is for benchmarks; a cell runs for months
+        return await self._port.move(pose, approach, probing, via)
 
 
 class StoreComponent:

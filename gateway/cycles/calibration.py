@@ -136,8 +136,8 @@ class CalibrationResult:
 
 def evaluate_calibration(records: dict[str, list[PointRecord]], settings: CalibrationSettings) -> CalibrationResult:
     """Registration + Plane-Axis-Centre from the recorded points."""
-    reg = records["registration"]
-    robot_poses = [from_kuka(*r.move.measured_tcp) for r in reg if r.move.measured_tcp is not None]
+    reg = [r for r in records["registration"] if r.move.measured_tcp is not None]  # pairs stay aligned
+    robot_poses = [from_kuka(*r.move.measured_tcp) for r in reg]
     tracker_poses = [r.sample.T_tracker_tmac for r in reg]
     registration = register_robot_tracker(robot_poses, tracker_poses, method="handeye")
     R = registration.T_tracker_robot
