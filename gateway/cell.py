@@ -8,6 +8,8 @@ same way and reach the PLC handshake through ``cell.handshake.set_blocker(...)``
 
 from __future__ import annotations
 
+import asyncio
+import logging
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -23,6 +25,8 @@ from gateway.plc.image import RegisterImage
 from gateway.plc.modbus_server import ModbusFrontEnd, PlcModbusServer
 from gateway.plc.rtu import PlcRtuSlave, SerialSettings
 from protocol.registers import WordOrder
+
+log = logging.getLogger(__name__)
 
 
 class Component(Protocol):
@@ -305,10 +309,20 @@ class Cell:
             await self.stop()
             raise
 
+    #: Wall seconds one component may take to stop before the cell gives up on it and goes on:
+    #: a shutdown must never hang the gateway (everything recorded is already committed).
+    stop_timeout_s = 10.0
+
     async def stop(self) -> None:
-        """Stop the started components in reverse order."""
+        """Stop the started components in reverse order (each within `stop_timeout_s`)."""
         while self._started:
-            await self._started.pop().stop()
+            component = self._started.pop()
+            try:
+                await asyncio.wait_for(component.stop(), self.stop_timeout_s)
+            except TimeoutError:
+                log.error(
+                    "%s did not stop within %.0f s; going on with the shutdown", type(component).__name__,
+                    self.stop_timeout_s)
 
     async def __aenter__(self) -> Cell:
         await self.start()

@@ -196,6 +196,9 @@ class RobotLink:
             await self.go_given()
             budget = timeout if timeout is not None else self.move_timeout
             budget += self.probing_allowance if probing else 0.0
+            # In scaled time a simulated robot that falls behind the cell clock on a loaded host
+            # must not turn a slow report into a failure: the report wait has its own wall floor.
+            budget = max(budget, self.clock.to_cell(self.report_min_wall_timeout))
             report = await self._guarded(asyncio.shield(report_future), budget,
                                          f"robot did not report move {seq}")
             if report.status == "aborted":
@@ -235,6 +238,8 @@ class RobotLink:
     #: No handshake wait times out in less than this much wall time (s): in scaled time a 2 s cell
     #: timeout is 40 ms of wall time at 50x, shorter than a scheduling stall of a loaded host.
     min_wall_timeout = 0.5
+    #: ... and the wait for the robot's report of a move, never less than this (wall s).
+    report_min_wall_timeout = 10.0
 
     async def _guarded(self, awaitable, timeout: float, what: str):
         """Await `awaitable` unless a supervisor fault or the cell-time timeout comes first."""
