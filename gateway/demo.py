@@ -47,8 +47,10 @@ def demo_cell(time_scale: float, workdir: Path, seed: int = 0) -> Cell:
     config = dataclasses.replace(
         config, time_scale=time_scale,
         plc=dataclasses.replace(config.plc, port=free_port()),
+        # 250 frames/s of wall time are plenty for a demo whose points use stationary measurements,
+        # and leave the two cores to the simulated robot.
         tracker=dataclasses.replace(config.tracker, endpoint=f"tcp/127.0.0.1:{free_port()}",
-                                    sim={**config.tracker.sim, "seed": seed}),
+                                    sim={**config.tracker.sim, "seed": seed, "max_wall_rate_hz": 250.0}),
         robot=dataclasses.replace(config.robot, io={**config.robot.io, "port": free_port()}, seed=seed),
         cycles=dataclasses.replace(config.cycles, storage_path=str(workdir / "gateway.sqlite3")),
     )
