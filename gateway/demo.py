@@ -28,9 +28,6 @@ from protocol.transforms import apply, compose, invert
 
 Printer = Callable[[str], None]
 
-#: The cell of the latest `run_demo` (lets an observer, e.g. a test's plant-bus subscriber, find it).
-_last_cell: Cell | None = None
-
 
 def free_port() -> int:
     """A free loopback TCP port."""
@@ -96,8 +93,12 @@ class Progress:
 
 
 async def run_demo(time_scale: float = 50.0, workdir: Path = Path("var/demo"), out: Printer = print,
-                   seed: int = 0, tty: bool | None = None) -> DemoResult:
-    """Run the whole demo; returns the measured values and their ground truth."""
+                   seed: int = 0, tty: bool | None = None,
+                   on_started: Callable[[Cell], None] | None = None) -> DemoResult:
+    """Run the whole demo; returns the measured values and their ground truth.
+
+    `on_started(cell)` is called once the cell runs (e.g. to attach a plant-bus subscriber).
+    """
     from sim_devices.line_plc import SimLinePlc
     from sim_devices.world import load_world
 
@@ -105,11 +106,11 @@ async def run_demo(time_scale: float = 50.0, workdir: Path = Path("var/demo"), o
     workdir.mkdir(parents=True, exist_ok=True)
     result = DemoResult()
     cell = demo_cell(time_scale, workdir, seed)
-    global _last_cell
-    _last_cell = cell
     out(f"Starting the simulated cell (time x{time_scale:g}): tracker, Automation Interface, robot, world, "
         f"line PLC; gateway Modbus on 127.0.0.1:{cell.config.plc.port}")
     async with cell:
+        if on_started is not None:
+            on_started(cell)
         plc = SimLinePlc("127.0.0.1", cell.config.plc.port, clock=cell.clock, word_order=cell.config.plc.word_order)
         plc.ready_timeout_s = 120.0
         async with plc:

@@ -35,36 +35,26 @@ def demo(tmp_path_factory) -> tuple[DemoResult, list[str], list[dict], Path]:
     workdir = tmp_path_factory.mktemp("demo")
     lines: list[str] = []
     published: list[dict] = []
-
-    async def main() -> DemoResult:
-        task = asyncio.create_task(run_demo(50.0, workdir, out=lines.append, tty=False))
-        # subscribe to the plant bus as a plant system would, once the cell's endpoint exists
-        while not any("action 10" in line for line in lines):  # the cell (and its router) is up
-            await asyncio.sleep(0.01)
-        return await _with_plant_subscriber(task, published)
-
-    result = asyncio.run(main())
-    return result, lines, published, workdir
-
-
-async def _with_plant_subscriber(task: asyncio.Task, published: list[dict]) -> DemoResult:
-    import gateway.demo as demo_module
-
-    cell = demo_module._last_cell  # set by run_demo for observers like this one
-    session = open_session(ZenohEndpoints(mode="client", connect=(cell.config.tracker.endpoint,)))
     lock = threading.Lock()
+    opened: list = []
 
-    def on_sample(sample) -> None:
-        with lock:
-            published.append(json.loads(sample.payload.to_string()))
+    def subscribe(cell) -> None:  # a plant system on the cell's Zenoh router, as a client
+        session = open_session(ZenohEndpoints(mode="client", connect=(cell.config.tracker.endpoint,)))
 
-    sub = session.declare_subscriber(f"{cell.config.cycles.plant_prefix}/cell/{cell.config.cycles.cell_id}/runs/*",
-                                     on_sample)
+        def on_sample(sample) -> None:
+            with lock:
+                published.append(json.loads(sample.payload.to_string()))
+
+        prefix = f"{cell.config.cycles.plant_prefix}/cell/{cell.config.cycles.cell_id}/runs/*"
+        opened.extend([session.declare_subscriber(prefix, on_sample), session])
+
     try:
-        return await task
+        result = asyncio.run(run_demo(50.0, workdir, out=lines.append, tty=False, on_started=subscribe))
     finally:
-        sub.undeclare()
-        session.close()
+        if opened:
+            opened[0].undeclare()
+            opened[1].close()
+    return result, lines, published, workdir
 
 
 def test_calibration_recovers_the_true_transforms(demo) -> None:
