@@ -69,6 +69,21 @@ def scatter(points: Points) -> tuple[Vector, NDArray[np.float64]]:
     return centroid, q.T @ q
 
 
+def algebraic_hypersphere(q: NDArray[np.float64], message: str) -> tuple[NDArray[np.float64], float]:
+    """Linear circle (2D) or sphere (3D) |q|^2 = 2 q.c + k (Kasa): a start value, biased on partial arcs.
+
+    Raises DegenerateGeometryError(`message`) when the points fit no circle / sphere.
+    """
+    A = np.column_stack([q, np.ones(q.shape[0])])
+    b = np.einsum("ij,ij->i", q, q)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    center = sol[:-1] / 2.0
+    r2 = sol[-1] + center @ center
+    if not np.isfinite(r2) or r2 <= 0.0:
+        raise DegenerateGeometryError(message)
+    return center, float(np.sqrt(r2))
+
+
 def covariance_from_jacobian(J: NDArray[np.float64], residuals: NDArray[np.float64]) -> NDArray[np.float64]:
     """Parameter covariance s^2 (J^T J)^-1 with s^2 = SSR / (m - p); NaN when there is no redundancy."""
     m, p = J.shape

@@ -7,6 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gateway.metrology._points import (
     TINY,
+    algebraic_hypersphere,
     as_direction,
     as_points,
     covariance_from_jacobian,
@@ -24,14 +25,8 @@ PlaneLike = PlaneFit | tuple[ArrayLike, ArrayLike]
 
 def kasa_circle(xy: Array) -> tuple[Array, float]:
     """Algebraic (Kasa) circle of 2D points: a start value only, biased on partial arcs."""
-    A = np.column_stack([xy, np.ones(xy.shape[0])])
-    b = np.einsum("ij,ij->i", xy, xy)
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    center = sol[:2] / 2.0
-    r2 = sol[2] + center @ center
-    if not np.isfinite(r2) or r2 <= 0.0:
-        raise DegenerateGeometryError("circle: the points do not lie on a circle; probe at least 3 points around it")
-    return center, float(np.sqrt(r2))
+    return algebraic_hypersphere(
+        xy, "circle: the points do not lie on a circle; probe at least 3 points around it")
 
 
 def fit_circle_2d(xy: ArrayLike) -> tuple[Array, float, Array, Array, int]:

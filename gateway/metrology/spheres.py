@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gateway.metrology._points import TINY, as_points, covariance_from_jacobian, scatter
+from gateway.metrology._points import TINY, algebraic_hypersphere, as_points, covariance_from_jacobian, scatter
 from gateway.metrology.errors import DegenerateGeometryError
 from gateway.metrology.results import SphereFit, stats
 from gateway.metrology.solver import levenberg_marquardt
@@ -18,14 +18,7 @@ COPLANAR_RATIO = 1e-6
 
 def algebraic_sphere(q: Array) -> tuple[Array, float]:
     """Linear sphere |q|^2 = 2 q.c + k of centred points: a start value."""
-    A = np.column_stack([q, np.ones(q.shape[0])])
-    b = np.einsum("ij,ij->i", q, q)
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    center = sol[:3] / 2.0
-    r2 = sol[3] + center @ center
-    if not np.isfinite(r2) or r2 <= 0.0:
-        raise DegenerateGeometryError("sphere: the points do not lie on a sphere; probe points spread over it")
-    return center, float(np.sqrt(r2))
+    return algebraic_hypersphere(q, "sphere: the points do not lie on a sphere; probe points spread over it")
 
 
 def fit_sphere(points: ArrayLike) -> SphereFit:
