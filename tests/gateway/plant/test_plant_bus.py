@@ -12,8 +12,10 @@ from tests.conftest import free_tcp_port
 
 def test_runs_are_published_and_status_is_queryable() -> None:
     port = free_tcp_port()
-    gateway_session = open_session(ZenohEndpoints(mode="peer", listen=(loopback(port),)))
-    plant_session = open_session(ZenohEndpoints(mode="peer", connect=(loopback(port),)))
+    # as in a cell: the plant's Zenoh router listens, the gateway and the plant system are clients
+    router = open_session(ZenohEndpoints(mode="router", listen=(loopback(port),)))
+    gateway_session = open_session(ZenohEndpoints(mode="client", connect=(loopback(port),)))
+    plant_session = open_session(ZenohEndpoints(mode="client", connect=(loopback(port),)))
     try:
         bus = PlantBus(gateway_session, prefix="plant", cell_id="c7")
         received: list[tuple[str, dict]] = []
@@ -25,8 +27,8 @@ def test_runs_are_published_and_status_is_queryable() -> None:
 
         sub = plant_session.declare_subscriber("plant/cell/c7/runs/*", on_sample)
         first = None
-        for _ in range(50):  # the queryable's declaration needs a moment to reach the other session
-            first = query_json(plant_session, "plant/cell/c7/status", timeout_s=0.2)
+        for _ in range(20):  # the queryable's declaration needs a moment to reach the other session
+            first = query_json(plant_session, "plant/cell/c7/status", timeout_s=1.0)
             if first is not None:
                 break
         assert first is not None and first["state"] == "starting"
@@ -45,3 +47,4 @@ def test_runs_are_published_and_status_is_queryable() -> None:
     finally:
         plant_session.close()
         gateway_session.close()
+        router.close()
