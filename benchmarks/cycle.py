@@ -48,7 +48,6 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from gateway.clock import RealClock
 from gateway.cycles.orchestrator import CycleOrchestrator, FeatureSteps, MoveOutcome, PointStep, TrackerSample
 from gateway.cycles.tracker_port import ClientTrackerPort
 from gateway.io.base import DigitalIO
@@ -62,8 +61,9 @@ from gateway.robot.pose import KukaPose
 from gateway.storage import Store
 from gateway.tracker import TrackerClient, TrackerLinkConfig
 from gateway.tracker.client import master_transport, stationary_mode
-from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
 from protocol.transforms import from_kuka, rotate, to_kuka
+from runtime.clock import RealClock
+from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from sim_devices.robot.robot import SimRobot
 from sim_devices.tracker import SimTracker
 from sim_devices.tracker.jobs import STATIONARY_MODES, JobTiming

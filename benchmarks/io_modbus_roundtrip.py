@@ -23,10 +23,10 @@ import time
 
 from pymodbus.client import AsyncModbusTcpClient
 
-from gateway.clock import RealClock
 from gateway.io.lines import Line
 from gateway.io.modbus_remote import ModbusRemoteIO
 from gateway.io.supervisor import AutomationInterfaceSupervisor
+from runtime.clock import RealClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.modbus_module import ModbusIOModule
 

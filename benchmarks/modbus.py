@@ -70,7 +70,7 @@ class _HoldAction:
 
 def _gateway_server(port: int, ready) -> None:
     from gateway.cell import build_cell, parse_config
-    from gateway.clock import RealClock
+    from runtime.clock import RealClock
 
     async def main() -> None:
         cell = build_cell(parse_config(f"[plc]\nport = {port}\n[tracker]\nkind = 'none'\n"), RealClock())

@@ -34,11 +34,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import zenoh
 
-from gateway.clock import Clock, RealClock, make_clock
 from gateway.tracker.cyclic import CyclicConsumer
-from gateway.transport.keys import tracker_pdo_keys
-from gateway.transport.zenoh_link import ZenohFrameTransport
-from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
+from runtime.clock import Clock, RealClock, make_clock
+from runtime.transport.keys import tracker_pdo_keys
+from runtime.transport.zenoh_link import ZenohFrameTransport
+from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 
 _STAMP = struct.Struct("<Q")
 STAMP_OFFSET = 60  # the TimeStamp field of the 88-byte input frame

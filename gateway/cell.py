@@ -16,8 +16,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Protocol
 
-from gateway.clock import Clock, make_clock
-from gateway.errors import ConfigError
 from gateway.plc.actions import ActionRegistry
 from gateway.plc.events import EventLog
 from gateway.plc.handshake import Handshake
@@ -25,6 +23,8 @@ from gateway.plc.image import RegisterImage
 from gateway.plc.modbus_server import ModbusFrontEnd, PlcModbusServer
 from gateway.plc.rtu import PlcRtuSlave, SerialSettings
 from protocol.registers import WordOrder
+from runtime.clock import Clock, make_clock
+from runtime.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -453,7 +453,7 @@ class TrackerLink:
     async def start(self) -> None:
         """Open the Zenoh sessions, start the simulated tracker (if embedded) and the client."""
         from gateway.tracker.client import TrackerClient, master_transport
-        from gateway.zenoh_session import ZenohEndpoints, open_session
+        from runtime.zenoh_session import ZenohEndpoints, open_session
 
         endpoint = self.config.endpoint
         try:

@@ -7,9 +7,9 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from gateway.clock import Clock
 from gateway.storage import Store
-from gateway.zenoh_session import ZenohEndpoints, open_session
+from runtime.clock import Clock
+from runtime.zenoh_session import ZenohEndpoints, open_session
 
 log = logging.getLogger(__name__)
 
@@ -134,8 +134,8 @@ class LazyRobotPort:
 
     async def move(self, pose: Any, approach: Any, probing: bool, via: tuple[Any, ...] = ()) -> Any:
         """Delegate to gateway.robot.port.RobotLinkPort (one per started robot link)."""
-        from gateway.errors import GatewayError
         from gateway.robot.port import RobotLinkPort
+        from runtime.errors import GatewayError
 
         if self.component.side is None:
             raise GatewayError("robot side not started")

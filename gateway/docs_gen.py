@@ -11,7 +11,7 @@ import pkgutil
 from collections.abc import Callable
 from pathlib import Path
 
-from gateway.statetable import StateTable
+from runtime.statetable import StateTable
 
 #: Packages whose modules are scanned for module-level StateTable objects.
 SCANNED_PACKAGES = ("gateway", "sim_devices")

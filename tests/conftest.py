@@ -6,7 +6,7 @@ import socket
 
 import pytest
 
-from gateway.clock import ScaledClock
+from runtime.clock import ScaledClock
 
 
 def free_tcp_port() -> int:

@@ -24,7 +24,7 @@ from gateway.cell import default_config_text
 from gateway.demo import DemoResult, demo_cell, run_demo
 from gateway.plc.register_map import ErrorID
 from gateway.storage import Store
-from gateway.zenoh_session import ZenohEndpoints, open_session
+from runtime.zenoh_session import ZenohEndpoints, open_session
 from sim_devices.line_plc import SimLinePlc
 from tests.conftest import free_tcp_port
 
@@ -187,7 +187,7 @@ async def test_killed_gateway_keeps_every_committed_point_and_marks_the_run_abor
     db = tmp_path / "gateway.sqlite3"
     proc = _start_gateway(config)
     try:
-        from gateway.clock import ScaledClock
+        from runtime.clock import ScaledClock
 
         plc = SimLinePlc("127.0.0.1", port, clock=ScaledClock(50.0))
         plc.ready_timeout_s = 120.0

@@ -8,8 +8,8 @@ import sys
 from collections.abc import Sequence
 
 from gateway.cli.common import CliFailure
-from gateway.errors import GatewayError
 from protocol.errors import ProtocolError
+from runtime.errors import GatewayError
 
 #: CLI modules under gateway.cli, each with `register(subparsers)`. Order = order in --help.
 SUBCOMMAND_MODULES = ["frame", "runs", "docs", "demo", "fit", "register", "tracker", "sim", "regmap", "up", "robot"]

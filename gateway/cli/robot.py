@@ -18,13 +18,13 @@ import numpy as np
 
 from gateway.cli.common import CliFailure, print_json
 from gateway.cli.robot_tracker import tracker_probe
-from gateway.clock import make_clock
 from gateway.io.factory import IOConfig
 from gateway.robot.factory import build_robot_side
 from gateway.robot.link import RobotLinkError
 from gateway.robot.pose import KukaPose
-from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
 from protocol.transforms import apply, invert, rotate
+from runtime.clock import make_clock
+from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 
 FRAMES = ("robot", "tracker", "table", "part")
 _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}

@@ -14,10 +14,10 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from gateway.clock import Clock
 from gateway.tracker import TrackerClient, TrackerLinkConfig
 from gateway.tracker.client import master_transport
 from protocol.transforms import apply, make_transform
+from runtime.clock import Clock
 from sim_devices.tracker import SimTracker
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
 

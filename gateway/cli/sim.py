@@ -18,7 +18,7 @@ import sys
 from typing import Any
 
 from gateway.cli.tracker import add_link_options, read_link_file
-from gateway.errors import ConfigError
+from runtime.errors import ConfigError
 
 #: [sim.tracker] settings and their defaults.
 SIM_TRACKER_DEFAULTS: dict[str, Any] = {
@@ -55,11 +55,11 @@ def _run_tracker(args: argparse.Namespace) -> int:
 
 
 async def _serve_tracker(args: argparse.Namespace) -> int:
-    from gateway.clock import make_clock
     from gateway.tracker.config import TrackerLinkConfig
-    from gateway.zenoh_session import ZenohEndpoints, open_session
     from protocol.profile import DEFAULT_PROFILE, load_profile
     from protocol.transforms import from_kuka
+    from runtime.clock import make_clock
+    from runtime.zenoh_session import ZenohEndpoints, open_session
     from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
     from sim_devices.tracker.zenoh_link import sim_tracker_transport
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from gateway.cli.common import print_json
-from gateway.errors import ConfigError
+from runtime.errors import ConfigError
 
 #: Endpoint the simulated tracker listens on and one-shot masters connect to by default.
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -89,9 +89,9 @@ def _run(args: argparse.Namespace) -> int:
 
 
 async def _one_shot(args: argparse.Namespace) -> int:
-    from gateway.clock import make_clock
     from gateway.tracker import TrackerLinkConfig, open_tracker_client
-    from gateway.zenoh_session import ZenohEndpoints, open_session
+    from runtime.clock import make_clock
+    from runtime.zenoh_session import ZenohEndpoints, open_session
 
     link = read_link_file(args.config)
     config = TrackerLinkConfig.from_mapping(link.tracker)

@@ -23,10 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 from transitions import Machine
 
-from gateway.clock import Clock
-from gateway.errors import GatewayError
-from gateway.statetable import StateTable, Transition
 from gateway.storage import Store
+from runtime.clock import Clock
+from runtime.errors import GatewayError
+from runtime.statetable import StateTable, Transition
 
 log = logging.getLogger(__name__)
 

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gateway.errors import InputDataError
+from runtime.errors import InputDataError
 
 FEATURE_TYPES = ("plane", "thickness", "circle", "cylinder", "sphere")
 

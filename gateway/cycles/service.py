@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gateway.clock import Clock
 from gateway.cycles.calibration import (
     CalibrationResult,
     CalibrationSettings,
@@ -36,10 +35,11 @@ from gateway.cycles.orchestrator import (
 )
 from gateway.cycles.paths import chain_retracts, feature_targets
 from gateway.cycles.plan import InspectionPlan
-from gateway.errors import GatewayError
 from gateway.plant_bus import PlantBus
 from gateway.storage import Store
 from protocol.transforms import apply, compose, from_kuka, invert, make_transform, rotate
+from runtime.clock import Clock
+from runtime.errors import GatewayError
 
 log = logging.getLogger(__name__)
 

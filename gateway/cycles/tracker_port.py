@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 
 from gateway.cycles.orchestrator import TrackerSample
-from gateway.errors import GatewayError
 from protocol.transforms import make_transform
+from runtime.errors import GatewayError
 
 
 class ClientTrackerPort:

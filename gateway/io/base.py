@@ -13,9 +13,9 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from gateway.clock import Clock
-from gateway.errors import DeviceTimeout, TransportError
 from gateway.io.lines import INPUT_LINES, OUTPUT_LINES, Line, pack_outputs, unpack_inputs
+from runtime.clock import Clock
+from runtime.errors import DeviceTimeout, TransportError
 
 
 class IOLinkError(TransportError):

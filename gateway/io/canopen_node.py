@@ -15,9 +15,9 @@ import contextlib
 import canopen
 from canopen.sdo.exceptions import SdoError
 
-from gateway.clock import Clock
 from gateway.io.base import DigitalIO, IOLinkError
 from gateway.io.cia401 import PRODUCER_HEARTBEAT_TIME, READ_INPUT_8BIT, io_node_object_dictionary
+from runtime.clock import Clock
 
 
 class CanopenIONode(DigitalIO):

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from gateway.clock import Clock
-from gateway.errors import ConfigError
 from gateway.io.base import DigitalIO
+from runtime.clock import Clock
+from runtime.errors import ConfigError
 
 #: Backend name -> "module:Class", imported only when that backend is configured.
 BACKENDS = {

@@ -17,9 +17,9 @@ import contextlib
 from pymodbus.client import AsyncModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
-from gateway.clock import Clock
 from gateway.io.base import DigitalIO, IOLinkError
 from gateway.io.lines import INPUT_LINES, OUTPUT_LINES
+from runtime.clock import Clock
 
 #: First discrete input / coil of the Automation Interface lines on the module.
 DISCRETE_INPUT_BASE = 0

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 from transitions import Machine, MachineError
 
-from gateway.clock import Clock
 from gateway.io.base import DigitalIO, EdgeEvent, IOLinkError, LinkEvent
 from gateway.io.lines import Line
-from gateway.statetable import StateTable, Transition
+from runtime.clock import Clock
+from runtime.statetable import StateTable, Transition
 
 SUPERVISOR_TABLE = StateTable(
     name="automation_interface_supervisor",

@@ -10,9 +10,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol
 
-from gateway.clock import Clock
 from gateway.io.base import DigitalIO, IOLinkError
 from gateway.io.lines import INPUT_LINES, Line, input_bit
+from runtime.clock import Clock
 
 
 class ImageDevice(Protocol):

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from gateway.errors import InputDataError
 from protocol.errors import ProtocolError
 from protocol.rotation import matrix_to_quaternion, quaternion_to_matrix
 from protocol.transforms import from_kuka, make_transform, to_kuka
+from runtime.errors import InputDataError
 
 POINT_COLUMNS = ("x", "y", "z")
 PAIR_COLUMNS = ("rx", "ry", "rz", "ra", "rb", "rc", "tx", "ty", "tz", "q0", "q1", "q2", "q3")

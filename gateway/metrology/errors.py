@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gateway.errors import InputDataError
+from runtime.errors import InputDataError
 
 
 class DegenerateGeometryError(InputDataError):

@@ -22,9 +22,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
-from gateway.errors import GatewayError
 from gateway.plc.image import RegisterImage
 from gateway.plc.register_map import ACTIONS, ActionNumber, ErrorID, action_spec, entry
+from runtime.errors import GatewayError
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,9 @@ from collections.abc import Awaitable, Callable
 
 from gateway.cycles.orchestrator import CycleProgress
 from gateway.cycles.service import CycleOutcome, MeasurementService, NoCalibrationError
-from gateway.errors import GatewayError
 from gateway.plc.actions import ActionFailed, ActionResult, LatchedArguments, ProgressReporter
 from gateway.plc.register_map import ActionNumber, ErrorID
+from runtime.errors import GatewayError
 
 VERDICT_PASS = 1
 VERDICT_FAIL = 2

@@ -22,7 +22,6 @@ import logging
 
 from transitions import Machine
 
-from gateway.clock import Clock
 from gateway.plc.actions import (
     ActionFailed,
     ActionRegistry,
@@ -35,7 +34,8 @@ from gateway.plc.actions import (
 from gateway.plc.events import EventLog
 from gateway.plc.image import RegisterImage
 from gateway.plc.register_map import HEARTBEAT_PERIOD_S, ActionNumber, CellStatus, ErrorID
-from gateway.statetable import StateTable, Transition
+from runtime.clock import Clock
+from runtime.statetable import StateTable, Transition
 
 HANDSHAKE_TABLE = StateTable(
     name="plc_handshake",

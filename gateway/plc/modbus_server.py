@@ -22,11 +22,11 @@ from pymodbus.pdu import ExceptionResponse, ModbusPDU
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from gateway.errors import TransportError
 from gateway.plc.events import EventLog
 from gateway.plc.handshake import Handshake
 from gateway.plc.image import RegisterImage
 from gateway.plc.register_map import REGISTER_MAP, Table, entry, table_span, writable_owner
+from runtime.errors import TransportError
 
 _READ_TABLE = {1: Table.COIL, 2: Table.DISCRETE, 3: Table.HOLDING, 4: Table.INPUT,
                5: Table.COIL, 15: Table.COIL, 6: Table.HOLDING, 16: Table.HOLDING, 22: Table.HOLDING,

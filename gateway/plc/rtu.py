@@ -7,8 +7,8 @@ from dataclasses import dataclass
 from pymodbus.framer import FramerType
 from pymodbus.server import ModbusSerialServer
 
-from gateway.errors import TransportError
 from gateway.plc.modbus_server import ModbusFrontEnd
+from runtime.errors import TransportError
 
 
 @dataclass(frozen=True)

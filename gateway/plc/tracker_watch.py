@@ -5,10 +5,10 @@ from __future__ import annotations
 import asyncio
 import contextlib
 
-from gateway.clock import Clock
 from gateway.plc.handshake import Handshake
 from gateway.plc.register_map import CellStatus
 from gateway.plc.tracker_actions import TrackerApi
+from runtime.clock import Clock
 
 BLOCKER_NAME = "tracker"
 

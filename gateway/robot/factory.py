@@ -6,10 +6,10 @@ from dataclasses import dataclass
 
 import zenoh
 
-from gateway.clock import Clock
 from gateway.io.factory import IOConfig, build_digital_io
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.robot.link import RobotLink
+from runtime.clock import Clock
 
 
 @dataclass

@@ -23,14 +23,14 @@ from dataclasses import dataclass
 import zenoh
 from transitions.extensions.asyncio import AsyncMachine
 
-from gateway.clock import Clock
-from gateway.errors import GatewayError
 from gateway.io.base import DigitalIO, IOLinkError, IOTimeout
 from gateway.io.lines import CONFIRMED_GO, POSITION_REACHED, PROGRAM_ACTIVE, Line
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.robot.pose import KukaPose
 from gateway.robot.wire import RobotReport, RobotWireError, decode_report, encode_target
-from gateway.statetable import StateTable, Transition
+from runtime.clock import Clock
+from runtime.errors import GatewayError
+from runtime.statetable import StateTable, Transition
 
 ROBOT_LINK_TABLE = StateTable(
     name="robot_link",

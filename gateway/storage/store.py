@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from gateway.errors import GatewayError
 from gateway.storage.schema import SCHEMA, SCHEMA_VERSION
+from runtime.errors import GatewayError
 
 FINAL_STATUSES = ("passed", "failed", "done", "aborted", "error")
 

@@ -16,15 +16,15 @@ from contextlib import asynccontextmanager
 
 import zenoh
 
-from gateway.clock import Clock
 from gateway.tracker.config import TrackerLinkConfig
 from gateway.tracker.cyclic import CyclicConsumer
 from gateway.tracker.errors import FailureReason, TrackerCommandError
 from gateway.tracker.master import CommandMaster
 from gateway.tracker.measurement import TimedMeasurement
-from gateway.transport.base import FrameTransport
-from gateway.transport.zenoh_link import ZenohFrameTransport
 from protocol.profile import DEFAULT_PROFILE, TrackerProfile, load_profile
+from runtime.clock import Clock
+from runtime.transport.base import FrameTransport
+from runtime.transport.zenoh_link import ZenohFrameTransport
 
 #: Stationary-measurement mode names -> Argument1 (source 3.2.2).
 STATIONARY_MODES: dict[str, int] = {"standard": 0, "fast": 1, "precise": 2}

@@ -6,8 +6,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from gateway.errors import ConfigError
-from gateway.transport.keys import PdoKeys, tracker_pdo_keys
+from runtime.errors import ConfigError
+from runtime.transport.keys import PdoKeys, tracker_pdo_keys
 
 #: Default cell-time timeout (s) of every waiting state of the master machine.
 DEFAULT_STATE_TIMEOUTS: dict[str, float] = {

@@ -16,13 +16,13 @@ from dataclasses import dataclass
 
 from transitions import Machine
 
-from gateway.clock import Clock
-from gateway.statetable import StateTable, Transition
 from gateway.tracker.errors import FailureReason, TrackerCommandError
 from gateway.tracker.measurement import CYCLIC, STATIONARY, TimedMeasurement
 from protocol.errors import ProtocolError
 from protocol.profile import DEFAULT_PROFILE, TrackerProfile
 from protocol.tracker_frames import InputFrame, convert_measurement
+from runtime.clock import Clock
+from runtime.statetable import StateTable, Transition
 
 log = logging.getLogger(__name__)
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import enum
 
-from gateway.errors import GatewayError
 from protocol.profile import ProfileCode
+from runtime.errors import GatewayError
 
 
 class FailureReason(enum.StrEnum):

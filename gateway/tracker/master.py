@@ -18,15 +18,15 @@ from dataclasses import dataclass
 
 from transitions import Machine
 
-from gateway.clock import Clock
-from gateway.statetable import StateTable, Transition
 from gateway.tracker.config import DEFAULT_STATE_TIMEOUTS, TrackerLinkConfig
 from gateway.tracker.errors import FailureReason, TrackerCommandError
 from gateway.tracker.measurement import STATIONARY, TimedMeasurement
-from gateway.transport.base import FrameTransport
 from protocol.errors import ProtocolError
 from protocol.profile import DEFAULT_PROFILE, ProfileCode, TrackerProfile
 from protocol.tracker_frames import InputFrame, OutputFrame
+from runtime.clock import Clock
+from runtime.statetable import StateTable, Transition
+from runtime.transport.base import FrameTransport
 
 log = logging.getLogger(__name__)
 

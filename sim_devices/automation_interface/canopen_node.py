@@ -23,7 +23,7 @@ from canopen.objectdictionary import (
     ODVariable,
 )
 
-from gateway.clock import Clock
+from runtime.clock import Clock
 from sim_devices.automation_interface.interface import AutomationInterface
 
 NMT_OPERATIONAL = 5

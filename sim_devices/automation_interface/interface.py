@@ -16,7 +16,7 @@ import asyncio
 import contextlib
 from collections.abc import Callable
 
-from gateway.clock import Clock
+from runtime.clock import Clock
 
 DIG_IN_BITS = {1: 0, 2: 1, 3: 2}
 HALT_BIT = 3

@@ -10,7 +10,7 @@ import asyncio
 import dataclasses
 import json
 
-from gateway.clock import make_clock
+from runtime.clock import make_clock
 from sim_devices.line_plc.plc import SimLinePlc
 
 

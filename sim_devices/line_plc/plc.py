@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from pymodbus.client import AsyncModbusTcpClient
 from pymodbus.pdu import ModbusPDU
 
-from gateway.clock import Clock, RealClock
 from protocol.registers import WordOrder, decode_value, encode_value
+from runtime.clock import Clock, RealClock
 from sim_devices.line_plc import addresses as addr
 
 

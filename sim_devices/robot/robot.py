@@ -30,8 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from gateway.clock import Clock
 from protocol.transforms import compose, from_kuka, invert, to_kuka
+from runtime.clock import Clock
 from sim_devices.automation_interface.interface import AutomationInterface
 from sim_devices.world.world import World
 

@@ -1,6 +1,6 @@
 """Simulated Leica AT960 with RTFP-EC process data: the slave side of the tracker link.
 
-Meets the gateway only on the wire: a `gateway.transport.FrameTransport` (virtual or Zenoh).
+Meets the gateway only on the wire: a `runtime.transport.FrameTransport` (virtual or Zenoh).
 """
 
 from sim_devices.tracker.faults import TrackerFaults

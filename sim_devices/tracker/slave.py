@@ -10,7 +10,7 @@ scaled time that would mean K * rate_hz frames per wall second, so the wall publ
 capped at `max_wall_rate_hz` (default 1 kHz): the cell-time cycle then stretches to
 ``clock.to_cell(1 / max_wall_rate_hz)``. Durations and timeouts stay in cell time either way.
 
-The device meets the gateway only on the wire (a `gateway.transport.FrameTransport`).
+The device meets the gateway only on the wire (a `runtime.transport.FrameTransport`).
 """
 
 from __future__ import annotations
@@ -24,13 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 from transitions import Machine
 
-from gateway.clock import Clock
-from gateway.statetable import StateTable, Transition
-from gateway.transport.base import FrameTransport
 from protocol.errors import ProtocolError
 from protocol.profile import DEFAULT_PROFILE, TrackerProfile
 from protocol.rotation import matrix_to_quaternion
 from protocol.tracker_frames import CommandResponse, InputFrame, OutputFrame
+from runtime.clock import Clock
+from runtime.statetable import StateTable, Transition
+from runtime.transport.base import FrameTransport
 from sim_devices.tracker import jobs
 from sim_devices.tracker.faults import TrackerFaults
 from sim_devices.tracker.jobs import STATIONARY_MODES, JobFailed, JobTiming

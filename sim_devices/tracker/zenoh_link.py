@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import zenoh
 
-from gateway.transport.keys import tracker_pdo_keys
-from gateway.transport.zenoh_link import ZenohFrameTransport
+from runtime.transport.keys import tracker_pdo_keys
+from runtime.transport.zenoh_link import ZenohFrameTransport
 
 
 def sim_tracker_transport(

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from gateway.clock import Clock
-from gateway.zenoh_session import ZenohEndpoints, open_session
+from runtime.clock import Clock
+from runtime.zenoh_session import ZenohEndpoints, open_session
 from sim_devices.automation_interface.interface import AutomationInterface
 from sim_devices.robot.robot import SimRobot
 from sim_devices.robot.stream import DEFAULT_PREFIX, RobotStreamServer

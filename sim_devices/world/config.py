@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gateway.errors import ConfigError
 from protocol.transforms import from_kuka
+from runtime.errors import ConfigError
 
 Transform = NDArray[np.float64]
 WORLDS_PACKAGE = "sim_devices.worlds"

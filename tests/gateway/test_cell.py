@@ -6,9 +6,9 @@ import pytest
 from pymodbus.client import AsyncModbusTcpClient
 
 from gateway.cell import build_cell, default_config_text, load_config, parse_config
-from gateway.clock import ScaledClock
-from gateway.errors import ConfigError
 from protocol.registers import WordOrder
+from runtime.clock import ScaledClock
+from runtime.errors import ConfigError
 from tests.conftest import free_tcp_port
 
 
@@ -65,7 +65,7 @@ async def test_cell_starts_serves_and_stops():
 
 
 async def test_a_busy_port_is_a_transport_error_and_nothing_stays_running():
-    from gateway.errors import TransportError
+    from runtime.errors import TransportError
 
     port = free_tcp_port()
     config = parse_config(f"[plc]\nport = {port}\n[tracker]\nkind = 'none'\n")

@@ -53,7 +53,7 @@ async def test_up_with_a_bad_config_exits_with_a_one_line_error(tmp_path):
 
 
 async def test_up_with_the_simulated_tracker_serves_a_stationary_measurement(tmp_path):
-    from gateway.clock import ScaledClock
+    from runtime.clock import ScaledClock
     from sim_devices.line_plc import SimLinePlc
 
     cfg = tmp_path / "cell.toml"

@@ -11,7 +11,6 @@ import asyncio
 import numpy as np
 import pytest
 
-from gateway.clock import ScaledClock
 from gateway.cycles.orchestrator import (
     CYCLE_TABLE,
     CycleAborted,
@@ -21,8 +20,9 @@ from gateway.cycles.orchestrator import (
     PointStep,
     TrackerSample,
 )
-from gateway.errors import GatewayError
 from gateway.storage import Store
+from runtime.clock import ScaledClock
+from runtime.errors import GatewayError
 
 
 class ScriptedRobot:

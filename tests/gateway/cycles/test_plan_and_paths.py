@@ -10,8 +10,8 @@ import pytest
 
 from gateway.cycles.paths import feature_targets, plan_targets, tilt_offsets
 from gateway.cycles.plan import Tolerance, load_plan, plan_from_dict, shipped_plans
-from gateway.errors import InputDataError
 from protocol.transforms import from_kuka
+from runtime.errors import InputDataError
 
 
 def test_shipped_test_part_plan() -> None:

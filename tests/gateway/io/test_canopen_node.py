@@ -5,10 +5,10 @@ from __future__ import annotations
 import asyncio
 import itertools
 
-from gateway.clock import ScaledClock
 from gateway.io.canopen_node import CanopenIONode
 from gateway.io.lines import Line
 from gateway.io.supervisor import AutomationInterfaceSupervisor
+from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.canopen_node import SimCanopenIONode
 from tests.gateway.io.waits import until

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from gateway.clock import ScaledClock
 from gateway.io.lines import Line
 from gateway.io.modbus_remote import ModbusRemoteIO
 from gateway.io.supervisor import AutomationInterfaceSupervisor
+from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.modbus_module import ModbusIOModule
 from tests.conftest import free_tcp_port

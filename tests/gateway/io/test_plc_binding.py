@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from gateway.clock import ScaledClock
 from gateway.io.lines import Line
 from gateway.io.plc_binding import bind_supervisor_to_handshake
 from gateway.io.supervisor import AutomationInterfaceSupervisor
@@ -12,6 +11,7 @@ from gateway.plc.events import EventLog
 from gateway.plc.handshake import Handshake
 from gateway.plc.image import RegisterImage
 from gateway.plc.register_map import CellStatus
+from runtime.clock import ScaledClock
 
 
 async def test_robot_ready_follows_supervisor_until_reset():

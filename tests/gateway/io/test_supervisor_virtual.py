@@ -6,13 +6,13 @@ import itertools
 
 import pytest
 
-from gateway.clock import ScaledClock
-from gateway.errors import ConfigError
 from gateway.io.base import IOTimeout
 from gateway.io.factory import IOConfig, build_digital_io
 from gateway.io.lines import INPUT_LINES, OUTPUT_LINES, Line, output_bit, pack_outputs, unpack_inputs
 from gateway.io.supervisor import SUPERVISOR_TABLE, AutomationInterfaceSupervisor
 from gateway.io.virtual import VirtualDigitalIO, VirtualIOModule
+from runtime.clock import ScaledClock
+from runtime.errors import ConfigError
 from sim_devices.automation_interface import interface as sim_interface
 
 

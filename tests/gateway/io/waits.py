@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from gateway.clock import Clock
+from runtime.clock import Clock
 
 
 async def until(condition: Callable[[], bool], clock: Clock, timeout: float = 5.0, step: float = 0.01) -> None:

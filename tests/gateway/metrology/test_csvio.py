@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gateway.errors import InputDataError
 from gateway.metrology.csvio import read_points_csv, read_pose_pairs_csv, write_points_csv, write_pose_pairs_csv
 from protocol.transforms import from_kuka, rotation_angle_deg
+from runtime.errors import InputDataError
 
 
 def test_points_round_trip_with_rings(tmp_path: Path) -> None:

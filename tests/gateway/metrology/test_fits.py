@@ -7,7 +7,6 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from gateway.errors import InputDataError
 from gateway.metrology import (
     DegenerateGeometryError,
     feature_distances,
@@ -17,6 +16,7 @@ from gateway.metrology import (
     fit_plane,
     fit_sphere,
 )
+from runtime.errors import InputDataError
 
 TRUE_CENTER = np.array([412.0, -233.0, 1018.0])
 

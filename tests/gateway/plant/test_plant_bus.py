@@ -6,7 +6,7 @@ import json
 import threading
 
 from gateway.plant_bus import PlantBus, query_json
-from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
+from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from tests.conftest import free_tcp_port
 
 

@@ -13,12 +13,12 @@ from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 
 from gateway.cell import CellConfig, PlcConfig, TrackerConfig, build_cell
-from gateway.clock import Clock, ScaledClock
 from gateway.plc.actions import ActionFailed, ActionResult, LatchedArguments, ProgressReporter
 from gateway.plc.tracker_actions import tracker_actions
 from gateway.plc.tracker_watch import TrackerLinkWatch
 from protocol.registers import WordOrder
 from protocol.tracker_frames import TrackerMeasurement
+from runtime.clock import Clock, ScaledClock
 from tests.conftest import free_tcp_port
 
 

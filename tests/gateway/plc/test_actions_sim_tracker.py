@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from gateway.cell import build_cell, parse_config
-from gateway.clock import ScaledClock
 from gateway.plc.register_map import CellStatus, ErrorID
 from protocol.rotation import kuka_abc_to_matrix, matrix_to_quaternion
 from protocol.spherical import cartesian_to_spherical
+from runtime.clock import ScaledClock
 from sim_devices.line_plc import SimLinePlc
 from tests.conftest import free_tcp_port
 

@@ -7,12 +7,12 @@ import math
 
 import pytest
 
-from gateway.clock import ScaledClock
 from gateway.plc.actions import ActionRegistry
 from gateway.plc.events import EventLog
 from gateway.plc.handshake import HANDSHAKE_TABLE, Handshake
 from gateway.plc.image import RegisterImage
 from gateway.plc.register_map import CellStatus, ErrorID
+from runtime.clock import ScaledClock
 from tests.gateway.plc.helpers import SleepAction
 
 STATUS = ("RobotReady", "Busy", "Done", "Error")

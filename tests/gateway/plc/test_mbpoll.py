@@ -16,7 +16,7 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
-from gateway.clock import ScaledClock
+from runtime.clock import ScaledClock
 from tests.gateway.plc.helpers import BenchTracker, running_cell
 
 _VALUE = re.compile(r"^\[(\d+)\]:\s+(\S+)", re.MULTILINE)

@@ -9,9 +9,9 @@ import struct
 import pytest
 from pymodbus.client import AsyncModbusTcpClient
 
-from gateway.clock import ScaledClock
 from gateway.plc.register_map import CellStatus, ErrorID
 from protocol.registers import WordOrder, decode_value, encode_value
+from runtime.clock import ScaledClock
 from tests.gateway.plc.helpers import SleepAction, running_cell
 
 

@@ -13,8 +13,8 @@ from pymodbus.client import AsyncModbusSerialClient
 from pymodbus.framer import FramerType
 
 from gateway.cell import RtuConfig, build_cell
-from gateway.clock import ScaledClock
 from gateway.plc.register_map import ErrorID
+from runtime.clock import ScaledClock
 from tests.conftest import free_tcp_port
 from tests.gateway.plc.helpers import SleepAction, link_config
 

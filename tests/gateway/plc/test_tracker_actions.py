@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gateway.clock import ScaledClock
 from gateway.plc.register_map import CellStatus, ErrorID
+from runtime.clock import ScaledClock
 from sim_devices.line_plc import SimLinePlc
 from tests.gateway.plc.helpers import BenchTracker, BenchTrackerError, running_cell
 

@@ -8,11 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gateway.clock import ScaledClock
 from gateway.io.factory import IOConfig
 from gateway.robot.factory import RobotSide, build_robot_side
 from gateway.robot.pose import KukaPose
-from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
+from runtime.clock import ScaledClock
+from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from sim_devices.world.cell import SimCell, build_sim_cell
 from tests.conftest import free_tcp_port
 from tests.gateway.io.waits import until

@@ -9,12 +9,12 @@ import json
 import pytest
 import zenoh
 
-from gateway.clock import ScaledClock
 from gateway.io.lines import Line
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.io.virtual import VirtualDigitalIO, VirtualIOModule
 from gateway.robot import KukaPose, RobotLink, RobotLinkError
-from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
+from runtime.clock import ScaledClock
+from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from tests.conftest import free_tcp_port
 from tests.gateway.io.waits import until
 

@@ -6,11 +6,11 @@ import asyncio
 
 import pytest
 
-from gateway.clock import ScaledClock
 from gateway.tracker import TrackerClient, TrackerLinkConfig
-from gateway.transport import VirtualBus, tracker_pdo_keys
 from protocol.profile import DEFAULT_PROFILE
 from protocol.tracker_frames import CommandResponse, InputFrame, OutputFrame
+from runtime.clock import ScaledClock
+from runtime.transport import VirtualBus, tracker_pdo_keys
 
 P = DEFAULT_PROFILE
 CMD = {name: spec.code for name, spec in P.commands.items()}

@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from gateway.clock import ScaledClock
 from gateway.tracker import FailureReason, TrackerClient, TrackerCommandError
-from gateway.transport import VirtualBus, tracker_pdo_keys
 from protocol.rotation import kuka_abc_to_matrix
 from protocol.spherical import cartesian_to_spherical
 from protocol.transforms import make_transform
+from runtime.clock import ScaledClock
+from runtime.transport import VirtualBus, tracker_pdo_keys
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 from tests.gateway.tracker.conftest import robust_config
 

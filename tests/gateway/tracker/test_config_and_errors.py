@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from gateway.errors import ConfigError, GatewayError
 from gateway.tracker import FailureReason, TrackerCommandError, TrackerLinkConfig
 from protocol.profile import DEFAULT_PROFILE
+from runtime.errors import ConfigError, GatewayError
 
 
 def test_defaults_and_derived_keys():

@@ -6,10 +6,10 @@ import asyncio
 
 import pytest
 
-from gateway.clock import ScaledClock
 from gateway.tracker import FailureReason, TrackerCommandError
 from gateway.tracker.cyclic import CYCLIC_LINK_TABLE, CyclicConsumer
 from protocol.tracker_frames import CommandResponse, InputFrame
+from runtime.clock import ScaledClock
 from tests.gateway.tracker.conftest import CMD, STATUS, VALID
 
 

@@ -7,10 +7,10 @@ import asyncio
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gateway.clock import ScaledClock
 from gateway.tracker import TrackerClient
-from gateway.transport import VirtualBus, tracker_pdo_keys
 from protocol.tracker_frames import INPUT_FRAME_SIZE
+from runtime.clock import ScaledClock
+from runtime.transport import VirtualBus, tracker_pdo_keys
 from tests.gateway.tracker.conftest import quick_config
 
 payloads = st.lists(st.one_of(st.binary(min_size=INPUT_FRAME_SIZE, max_size=INPUT_FRAME_SIZE),

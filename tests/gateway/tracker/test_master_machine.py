@@ -345,7 +345,7 @@ async def test_non_finite_go_to_is_refused(crafted):
                                    "aborting"])
 async def test_link_down_from_every_waiting_state(clock, state):
     from gateway.tracker import TrackerClient
-    from gateway.transport import VirtualBus, tracker_pdo_keys
+    from runtime.transport import VirtualBus, tracker_pdo_keys
     from tests.gateway.tracker.conftest import CraftedSlave, quick_config
 
     bus = VirtualBus()

@@ -7,15 +7,15 @@ import asyncio
 import numpy as np
 import pytest
 
-from gateway.clock import ScaledClock
 from gateway.tracker import FailureReason, TrackerCommandError, open_tracker_client
 from protocol.rotation import kuka_abc_to_matrix
 from protocol.spherical import cartesian_to_spherical
 from protocol.transforms import make_transform
+from runtime.clock import ScaledClock
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
 from tests.gateway.tracker.conftest import robust_config
-from tests.gateway.transport.zenoh_helpers import session_pair
+from tests.runtime.transport.zenoh_helpers import session_pair
 
 T_TRACKER_TMAC = make_transform(kuka_abc_to_matrix(45.0, 5.0, -170.0), [1200.0, 2500.0, -300.0])
 

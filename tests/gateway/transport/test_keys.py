@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from gateway.errors import ConfigError
-from gateway.transport import tracker_pdo_keys
+from runtime.errors import ConfigError
+from runtime.transport import tracker_pdo_keys
 
 
 def test_keys_are_derived_from_prefix_and_id():

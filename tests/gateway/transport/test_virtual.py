@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 
-from gateway.transport import VirtualBus
+from runtime.transport import VirtualBus
 
 
 async def test_delivery_goes_through_the_loop_not_the_senders_call():

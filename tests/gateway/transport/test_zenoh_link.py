@@ -7,9 +7,9 @@ import threading
 
 import zenoh
 
-from gateway.clock import ScaledClock
 from gateway.tracker import TrackerLinkConfig, master_transport
-from gateway.transport.zenoh_link import ZenohFrameTransport
+from runtime.clock import ScaledClock
+from runtime.transport.zenoh_link import ZenohFrameTransport
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
 
 

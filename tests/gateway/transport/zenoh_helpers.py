@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import zenoh
 
-from gateway.clock import RealClock
-from gateway.zenoh_session import ZenohEndpoints, loopback, open_session
+from runtime.clock import RealClock
+from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from tests.conftest import free_tcp_port
 
 

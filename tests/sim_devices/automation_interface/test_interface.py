@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from gateway.clock import ScaledClock
+from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.interface import HALT_BIT, HEARTBEAT_BIT, WATCHDOG_BIT
 from tests.gateway.io.waits import until

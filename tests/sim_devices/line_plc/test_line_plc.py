@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from gateway.clock import ScaledClock
 from gateway.plc.register_map import ErrorID, entry
+from runtime.clock import ScaledClock
 from sim_devices.line_plc import SimLinePlc
 from sim_devices.line_plc import addresses as addr
 from tests.gateway.plc.helpers import BenchTracker, SleepAction, running_cell

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from gateway.clock import ScaledClock
 from protocol.transforms import compose, from_kuka, invert, rotate
+from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.interface import HEARTBEAT_BIT
 from sim_devices.robot import RobotTarget, SimRobot

@@ -7,9 +7,9 @@ import asyncio
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gateway.clock import ScaledClock
-from gateway.transport import VirtualBus, tracker_pdo_keys
 from protocol.tracker_frames import OUTPUT_FRAME_SIZE, OutputFrame
+from runtime.clock import ScaledClock
+from runtime.transport import VirtualBus, tracker_pdo_keys
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 
 #: Mostly plausible requests (so the machine moves), some raw bytes of any length.

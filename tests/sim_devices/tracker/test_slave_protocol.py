@@ -274,8 +274,8 @@ async def test_malformed_request_is_counted_and_ignored(bench):
 
 
 def test_rate_limits():
-    from gateway.clock import ScaledClock
-    from gateway.transport import VirtualBus
+    from runtime.clock import ScaledClock
+    from runtime.transport import VirtualBus
     from sim_devices.tracker import FixedTarget, SimTracker
     bus = VirtualBus()
     with pytest.raises(ValueError, match="1000"):

@@ -8,7 +8,7 @@ from pathlib import Path
 import sim_devices.tracker
 
 #: Shared infrastructure that counts as the wire (or as the clock/state-table plumbing).
-ALLOWED = ("gateway.clock", "gateway.statetable", "gateway.transport", "gateway.zenoh_session", "gateway.errors")
+ALLOWED = ("runtime.clock", "runtime.statetable", "runtime.transport", "runtime.zenoh_session", "runtime.errors")
 
 
 def gateway_imports(path: Path) -> set[str]:

@@ -10,7 +10,7 @@ import pytest
 import sim_devices
 
 #: Shared infrastructure that counts as the wire (or the clock / error plumbing).
-ALLOWED = ("gateway.clock", "gateway.zenoh_session", "gateway.errors")
+ALLOWED = ("runtime.clock", "runtime.zenoh_session", "runtime.errors")
 
 
 def gateway_imports(path: Path) -> set[str]:
@@ -27,6 +27,6 @@ def gateway_imports(path: Path) -> set[str]:
 def test_only_shared_infrastructure_is_imported(package):
     folder = Path(sim_devices.__file__).parent / package
     used = {name for path in folder.glob("*.py") for name in gateway_imports(path)}
-    assert "gateway.clock" in used
+    assert "runtime.clock" in used
     forbidden = {name for name in used if not name.startswith(ALLOWED)}
     assert forbidden == set(), f"sim_devices.{package} imports gateway internals: {sorted(forbidden)}"

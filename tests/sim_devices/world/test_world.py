@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from gateway.errors import ConfigError
 from protocol.transforms import apply, compose, from_kuka, invert, rotate
+from runtime.errors import ConfigError
 from sim_devices.world import World, load_world
 from sim_devices.world.config import parse_world
 

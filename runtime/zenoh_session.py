@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import zenoh
 
-from gateway.errors import TransportError
+from runtime.errors import TransportError
 
 
 @dataclass(frozen=True)

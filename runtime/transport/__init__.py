@@ -6,9 +6,9 @@ implementation for unit tests, `ZenohFrameTransport` the real one. Simulated dev
 package too: it is the wire.
 """
 
-from gateway.transport.base import FrameReceiver, FrameTransport
-from gateway.transport.keys import PdoKeys, tracker_pdo_keys
-from gateway.transport.virtual import VirtualBus, VirtualTransport
+from runtime.transport.base import FrameReceiver, FrameTransport
+from runtime.transport.keys import PdoKeys, tracker_pdo_keys
+from runtime.transport.virtual import VirtualBus, VirtualTransport
 
 __all__ = [
     "FrameReceiver",

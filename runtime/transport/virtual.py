@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 from collections import defaultdict
 
-from gateway.transport.base import FrameTransport
+from runtime.transport.base import FrameTransport
 
 
 class VirtualBus:

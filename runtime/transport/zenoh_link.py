@@ -11,8 +11,8 @@ import asyncio
 
 import zenoh
 
-from gateway.errors import TransportError
-from gateway.transport.base import FrameTransport
+from runtime.errors import TransportError
+from runtime.transport.base import FrameTransport
 
 
 class ZenohFrameTransport(FrameTransport):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from gateway.errors import ConfigError
+from runtime.errors import ConfigError
 
 _FORBIDDEN = set("*$?#") | {" "}
 
