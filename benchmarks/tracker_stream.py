@@ -86,7 +86,7 @@ async def publish_tracker(args: argparse.Namespace) -> dict[str, Any]:
         target = FixedTarget(make_transform(np.eye(3), [1500.0, 1800.0, 700.0]))
         transport = sim_tracker_transport(session, args.prefix, "1", congestion_control=_congestion(args))
         sim = SimTracker(transport, clock, target, rate_hz=cell_rate,
-                         seed=1, max_wall_rate_hz=None)
+                         seed=1)
         t0 = time.monotonic()
         sim.start()
         while sim.frames_published < args.frames:

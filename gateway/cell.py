@@ -23,7 +23,7 @@ from gateway.plc.image import RegisterImage
 from gateway.plc.modbus_server import ModbusFrontEnd, PlcModbusServer
 from gateway.plc.rtu import PlcRtuSlave, SerialSettings
 from protocol.registers import WordOrder
-from runtime.clock import Clock, make_clock
+from runtime.clock import Clock
 from runtime.errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -109,6 +109,10 @@ class CyclesConfig:
 class CellConfig:
     """The whole cell configuration."""
 
+    #: "wall": real time (production, any real device); "virtual": cell time on a VirtualTimeLoop
+    #: (runtime.clock), only for a cell whose every device is simulated in this process.
+    clock_mode: str = "wall"
+    #: Virtual mode: at most this many cell seconds per wall second (0 = as fast as the cell goes).
     time_scale: float = 1.0
     plc: PlcConfig = field(default_factory=PlcConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
@@ -118,6 +122,19 @@ class CellConfig:
 
 
 TRACKER_KINDS = ("simulated", "external", "none")
+CLOCK_MODES = ("wall", "virtual")
+
+
+def _check_virtual_clock(tracker_kind: str, robot: RobotCellConfig, source: str) -> None:
+    """Virtual cell time needs every participant in this process, on counted transports."""
+    if tracker_kind == "external" or robot.kind == "external":
+        raise ConfigError(f"{source} [clock]: mode = \"virtual\" needs every device simulated in this process "
+                          "(tracker and robot kind \"simulated\" or \"none\"); a real or separately started "
+                          "device runs in wall time: set mode = \"wall\"")
+    if robot.kind == "simulated" and robot.io.get("backend", "modbus") == "canopen":
+        raise ConfigError(f"{source} [clock]: mode = \"virtual\" does not count CANopen bus traffic (its threads "
+                          "run outside the event loop); use [io] backend = \"modbus\" or \"virtual\", or mode = "
+                          "\"wall\"")
 
 
 def _section(data: dict[str, Any], key: str, where: str) -> dict[str, Any]:
@@ -146,9 +163,16 @@ def parse_config(text: str, source: str = "<string>") -> CellConfig:
     plc = _section(data, "plc", source)
     rtu = _section(plc, "rtu", source)
     tracker = _section(data, "tracker", source)
+    unknown_clock = set(clock) - {"mode", "time_scale"}
+    if unknown_clock:
+        raise ConfigError(f"{source} [clock]: unknown key(s) {sorted(unknown_clock)}; known: mode, time_scale")
+    clock_mode = _typed(clock, "mode", str, "wall", f"{source} [clock]")
+    if clock_mode not in CLOCK_MODES:
+        raise ConfigError(f"{source} [clock]: mode must be one of {', '.join(CLOCK_MODES)}, got {clock_mode!r}")
     time_scale = _typed(clock, "time_scale", float, 1.0, f"{source} [clock]")
-    if not time_scale > 0:
-        raise ConfigError(f"{source} [clock]: time_scale must be > 0, got {time_scale}")
+    if not time_scale >= 0 or (clock_mode == "wall" and time_scale != 1.0):
+        raise ConfigError(f"{source} [clock]: time_scale must be >= 0 with mode = \"virtual\" (0: as fast as "
+                          f"the cell goes) and 1 with mode = \"wall\", got {time_scale}")
     order = _typed(plc, "word_order", str, "ABCD", f"{source} [plc]")
     try:
         word_order = WordOrder(order.upper())
@@ -184,7 +208,10 @@ def parse_config(text: str, source: str = "<string>") -> CellConfig:
     cycles_cfg = _cycles_config(data, source)
     if robot_cfg.kind != "none" and kind == "none":
         raise ConfigError(f"{source}: a robot side needs a tracker; set [tracker] kind")
+    if clock_mode == "virtual":
+        _check_virtual_clock(kind, robot_cfg, source)
     return CellConfig(
+        clock_mode=clock_mode,
         time_scale=time_scale,
         robot=robot_cfg,
         cycles=cycles_cfg,
@@ -300,11 +327,20 @@ class Cell:
     _started: list[Component] = field(default_factory=list)
 
     async def start(self) -> None:
-        """Start every component in order (stops the started ones when one fails)."""
+        """Start every component in order (stops the started ones when one fails).
+
+        Then, on a virtual-time loop, the cell time stands still until every Zenoh route of the
+        cell is set up, so no sample of the first cell second is lost.
+        """
+        from runtime.zenoh_pubsub import wait_for_routes
+
         try:
             for component in self.components:
                 await component.start()
                 self._started.append(component)
+            missing = await wait_for_routes()
+            if missing:
+                log.warning("Zenoh routes not set up after 5 s: %s; early samples may be lost", ", ".join(missing))
         except BaseException:
             await self.stop()
             raise
@@ -334,7 +370,7 @@ class Cell:
 
 def build_cell(config: CellConfig, clock: Clock | None = None) -> Cell:
     """Build (not start) the cell described by `config`."""
-    clock = clock or make_clock(config.time_scale)
+    clock = clock or Clock()
     image = RegisterImage(config.plc.word_order)
     events = EventLog(clock.now)
     registry = ActionRegistry()
@@ -489,7 +525,7 @@ class TrackerLink:
             noise = NoiseModel(seed=s["seed"]) if s["noise"] else NoiseModel.off()
             return SimTracker(sim_tracker_transport(session, cfg.key_prefix, cfg.tracker_id), self.clock, target,
                               profile=profile, rate_hz=float(s["rate_hz"]), noise=noise,
-                              max_wall_rate_hz=s["max_wall_rate_hz"], initial_job_id=int(s["initial_job_id"]))
+                              initial_job_id=int(s["initial_job_id"]))
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"[sim.tracker]: {exc}") from None
 

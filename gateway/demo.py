@@ -12,6 +12,7 @@ world's ground truth.
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,17 +39,26 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def demo_cell(time_scale: float, workdir: Path, seed: int = 0) -> Cell:
+#: Cyclic rate of the demo's simulated tracker (cell Hz) and the idle poll period of its I/O module
+#: (cell s). In virtual time every frame and every poll costs wall time while it adds nothing to a
+#: demo whose points are stationary measurements: a few percent more cell time, several times less
+#: wall time.
+DEMO_TRACKER_RATE_HZ = 10.0
+DEMO_IO_POLL_PERIOD_S = 0.1
+DEMO_PLC_POLL_PERIOD_S = 0.1
+
+
+def demo_cell(workdir: Path, seed: int = 0, world: str = "default", realtime: bool = False) -> Cell:
     """The built-in cell on free loopback ports, its store under `workdir`."""
     config = load_config()
     config = dataclasses.replace(
-        config, time_scale=time_scale,
+        config, clock_mode="wall" if realtime else "virtual",
         plc=dataclasses.replace(config.plc, port=free_port()),
-        # 250 frames/s of wall time are plenty for a demo whose points use stationary measurements,
-        # and leave the two cores to the simulated robot.
         tracker=dataclasses.replace(config.tracker, endpoint=f"tcp/127.0.0.1:{free_port()}",
-                                    sim={**config.tracker.sim, "seed": seed, "max_wall_rate_hz": 250.0}),
-        robot=dataclasses.replace(config.robot, io={**config.robot.io, "port": free_port()}, seed=seed),
+                                    sim={**config.tracker.sim, "seed": seed, "rate_hz": DEMO_TRACKER_RATE_HZ}),
+        robot=dataclasses.replace(config.robot, world=world, io={**config.robot.io, "port": free_port(),
+                                                                       "poll_period_s": DEMO_IO_POLL_PERIOD_S},
+                                   seed=seed),
         cycles=dataclasses.replace(config.cycles, storage_path=str(workdir / "gateway.sqlite3")),
     )
     return build_cell(config)
@@ -92,12 +102,14 @@ class Progress:
             sys.stdout.write("\r" + " " * 72 + "\r")
 
 
-async def run_demo(time_scale: float = 50.0, workdir: Path = Path("var/demo"), out: Printer = print,
-                   seed: int = 0, tty: bool | None = None,
-                   on_started: Callable[[Cell], None] | None = None) -> DemoResult:
+async def run_demo(workdir: Path = Path("var/demo"), out: Printer = print, seed: int = 0, world: str = "default",
+                   tty: bool | None = None, on_started: Callable[[Cell], None] | None = None,
+                   realtime: bool = False) -> DemoResult:
     """Run the whole demo; returns the measured values and their ground truth.
 
-    `on_started(cell)` is called once the cell runs (e.g. to attach a plant-bus subscriber).
+    Run it on a runtime.clock.VirtualTimeLoop (`realtime=False`, what `gateway demo` does) or an
+    ordinary loop (`realtime=True`). Writes `summary.json` into `workdir`. `on_started(cell)` is
+    called once the cell runs (e.g. to attach a plant-bus subscriber).
     """
     from sim_devices.line_plc import SimLinePlc
     from sim_devices.world import load_world
@@ -105,16 +117,18 @@ async def run_demo(time_scale: float = 50.0, workdir: Path = Path("var/demo"), o
     tty = sys.stdout.isatty() if tty is None else tty
     workdir.mkdir(parents=True, exist_ok=True)
     result = DemoResult()
-    cell = demo_cell(time_scale, workdir, seed)
-    out(f"Starting the simulated cell (time x{time_scale:g}): tracker, Automation Interface, robot, world, "
-        f"line PLC; gateway Modbus on 127.0.0.1:{cell.config.plc.port}")
+    cell = demo_cell(workdir, seed, world, realtime)
+    out(f"Starting the simulated cell ({'wall time' if realtime else 'virtual cell time'}, seed {seed}, world "
+        f"{world}): tracker, Automation Interface, robot, world, line PLC; gateway Modbus on "
+        f"127.0.0.1:{cell.config.plc.port}")
     async with cell:
         if on_started is not None:
             on_started(cell)
         plc = SimLinePlc("127.0.0.1", cell.config.plc.port, clock=cell.clock, word_order=cell.config.plc.word_order)
         plc.ready_timeout_s = 120.0
+        plc.poll_period_s = DEMO_PLC_POLL_PERIOD_S
         async with plc:
-            world = cell.devices.world
+            sim_world = cell.devices.world
             calibration_features = ["registration (30 poses)", "table plane", "circle c1", "circle c2"]
             out("\n1. Line PLC -> action 10: workspace calibration")
             progress = Progress("calibration", calibration_features, out, tty)
@@ -122,30 +136,47 @@ async def run_demo(time_scale: float = 50.0, workdir: Path = Path("var/demo"), o
             progress.done()
             if not cal.done:
                 raise RuntimeError(f"calibration failed with ErrorID {cal.error_id}; see `gateway runs list`")
-            result.calibration = _calibration_truth(cell, world, cal.results)
+            result.calibration = _calibration_truth(cell, sim_world, cal.results)
             _print_calibration(result.calibration, out)
             plan = shipped_plans()[1]
             for label, world_name in (("good part", None), ("part with deviations", "deviating")):
                 if world_name:
                     out("\n   The line delivers the next part (simulated: inside diameter 59.6 mm, axis tilted "
                         "1.2 deg, ring 0.15 mm thinner between 200 and 260 deg).")
-                    world.replace_part(load_world(world_name))
+                    sim_world.replace_part(load_world(world_name))
                 out(f"\n{2 + len(result.inspections)}. Line PLC -> action 11, plan 1: inspect the {label}")
                 progress = Progress("inspection", [f.name for f in plan.features], out, tty)
                 outcome = await plc.run_cycle(11, {"PlanNumber": 1}, on_progress=progress)
                 progress.done()
                 if not outcome.done and outcome.error_id != 0:
                     raise RuntimeError(f"inspection failed with ErrorID {outcome.error_id}")
-                inspection = _inspection_truth(cell, world, outcome.results, label)
+                inspection = _inspection_truth(cell, sim_world, outcome.results, label)
                 result.inspections.append(inspection)
                 _print_inspection(inspection, out)
         for run_id in [result.calibration["run_id"]] + [i["run_id"] for i in result.inspections]:
             result.reports.append(write_report(cell.store, run_id, workdir / f"run-{run_id}.html"))
+    summary = workdir / "summary.json"
+    summary.write_text(json.dumps(demo_summary(result, seed, world), indent=2) + "\n", encoding="utf-8")
     out("\nReports (self-contained HTML):")
     for path in result.reports:
         out(f"    {path}")
     out(f"Stored runs: gateway runs list --db {workdir / 'gateway.sqlite3'}")
+    out(f"Summary (every printed value, full precision): {summary}")
     return result
+
+
+def demo_summary(result: DemoResult, seed: int, world: str) -> dict[str, Any]:
+    """What `summary.json` holds: the calibration figures and every printed value per run."""
+    return {
+        "seed": seed, "world": world, "calibration": result.calibration,
+        "runs": [{"run_id": i["run_id"], "label": i["label"], "verdict": "PASS" if i["passed"] else "FAIL",
+                  "features": [{"feature": r["feature"], "name": r["name"], "unit": r["unit"],
+                                "measured": r["actual"], "truth": r["truth"], "error": r["error"],
+                                "status": {True: "pass", False: "FAIL", None: "-"}[r["passed"]]}
+                               for r in i["rows"]],
+                  "thickness_point_error_max_mm": i["thickness_point_error_max_mm"]}
+                 for i in result.inspections],
+    }
 
 
 def _calibration_truth(cell: Cell, world: Any, registers: dict[str, Any]) -> dict[str, Any]:
@@ -229,4 +260,4 @@ def _print_inspection(i: dict[str, Any], out: Printer) -> None:
     out(f"     per-point thickness error vs truth: max {i['thickness_point_error_max_mm']:.4f} mm")
 
 
-__all__ = ["DemoResult", "demo_cell", "run_demo", "thickness_truth"]
+__all__ = ["DemoResult", "demo_cell", "demo_summary", "run_demo", "thickness_truth"]

@@ -9,7 +9,6 @@ prints the measured tip centre next to the ground-truth contact as JSON.
 from __future__ import annotations
 
 import argparse
-import asyncio
 import contextlib
 import itertools
 import os
@@ -23,7 +22,7 @@ from gateway.robot.factory import build_robot_side
 from gateway.robot.link import RobotLinkError
 from gateway.robot.pose import KukaPose
 from protocol.transforms import apply, invert, rotate
-from runtime.clock import make_clock
+from runtime.clock import Clock, run
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 
 FRAMES = ("robot", "tracker", "table", "part")
@@ -47,7 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     probe.add_argument("--world", default="default", help="world: 'default', 'deviating' or a .toml path")
     probe.add_argument("--io", choices=("modbus", "canopen", "virtual"), default="modbus",
                        help="I/O backend between gateway and simulated Automation Interface")
-    probe.add_argument("--time-scale", type=float, default=5.0, help="cell time runs this much faster")
+    probe.add_argument("--time-scale", type=float, default=0.0, metavar="K",
+                       help="at most K cell seconds per wall second (default 0: as fast as the cell goes)")
+    probe.add_argument("--realtime", action="store_true", help="run in wall time")
     probe.add_argument("--seed", type=int, default=0, help="seed of the simulated noise")
     probe.add_argument("--tracker-mode", choices=("fast", "standard", "precise"), default="standard",
                        help="stationary measurement of the simulated tracker (0.5 / 2 / 5 s)")
@@ -82,7 +83,12 @@ def _probe(args: argparse.Namespace) -> int:
         raise CliFailure("--abc needs three angles A,B,C in degrees")
     if not args.standoff > 0:
         raise CliFailure("--standoff must be > 0 mm")
-    return asyncio.run(_run_probe(args, parse_approach(args.approach), tuple(abc)))
+    if args.time_scale < 0:
+        raise CliFailure("--time-scale must be >= 0 (0: as fast as the cell goes)")
+    # The CANopen backend's bus threads are not counted by the cell clock: it runs in wall time.
+    virtual = not args.realtime and args.io != "canopen"
+    return run(_run_probe(args, parse_approach(args.approach), tuple(abc)), virtual=virtual,
+               pace=args.time_scale or None)
 
 
 _channels = itertools.count()
@@ -101,7 +107,7 @@ async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: 
 
     use_tracker = not args.no_tracker
 
-    clock = make_clock(args.time_scale)
+    clock = Clock()
     zport = _free_port()
     gateway_session = open_session(ZenohEndpoints(listen=(loopback(zport),)))
     kwargs: dict = {}

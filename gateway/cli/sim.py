@@ -1,10 +1,11 @@
 """`gateway sim DEVICE`: run a simulated device alone until interrupted.
 
-    gateway sim tracker [--config FILE] [--time-scale K] [--endpoint E]
+    gateway sim tracker [--config FILE] [--endpoint E]
 
 The simulated tracker listens on the endpoint (default tcp/127.0.0.1:7447), prints one JSON
 line with its keys when it is up, and runs until SIGINT/SIGTERM, or until it is shut down by a
-Shutdown command (then it exits 0, as the device ends all communication).
+Shutdown command (then it exits 0, as the device ends all communication). A device in its own
+process runs in wall time: cell time is shared only inside one process (runtime.clock).
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from runtime.errors import ConfigError
 #: [sim.tracker] settings and their defaults.
 SIM_TRACKER_DEFAULTS: dict[str, Any] = {
     "rate_hz": 250.0,
-    "max_wall_rate_hz": 1000.0,
     "seed": None,
     "noise": True,
     "target_position_mm": [1500.0, 1800.0, 700.0],
@@ -58,7 +58,7 @@ async def _serve_tracker(args: argparse.Namespace) -> int:
     from gateway.tracker.config import TrackerLinkConfig
     from protocol.profile import DEFAULT_PROFILE, load_profile
     from protocol.transforms import from_kuka
-    from runtime.clock import make_clock
+    from runtime.clock import Clock
     from runtime.zenoh_session import ZenohEndpoints, open_session
     from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
     from sim_devices.tracker.zenoh_link import sim_tracker_transport
@@ -72,14 +72,13 @@ async def _serve_tracker(args: argparse.Namespace) -> int:
         T = from_kuka(*settings["target_position_mm"], *settings["target_abc_deg"])
         noise = NoiseModel(seed=seed) if settings["noise"] else NoiseModel.off()
         profile = load_profile(keys_config.profile_path) if keys_config.profile_path else DEFAULT_PROFILE
-        clock = make_clock(args.time_scale)
+        clock = Clock()
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"bad [sim.tracker] setting: {exc}") from None
     session = open_session(ZenohEndpoints(listen=(endpoint,)))
     try:
         sim = SimTracker(sim_tracker_transport(session, keys_config.key_prefix, keys_config.tracker_id), clock,
                          FixedTarget(T), profile=profile, rate_hz=float(settings["rate_hz"]), noise=noise,
-                         max_wall_rate_hz=settings["max_wall_rate_hz"],
                          initial_job_id=int(settings["initial_job_id"]))
     except ValueError as exc:
         session.close()
@@ -92,7 +91,7 @@ async def _serve_tracker(args: argparse.Namespace) -> int:
         async with sim:
             keys = keys_config.keys
             print(json.dumps({"sim": "tracker", "endpoint": endpoint, "pdo_in": keys.pdo_in, "pdo_out": keys.pdo_out,
-                              "rate_hz": sim.rate_hz, "cycle_s": sim.period_s, "time_scale": clock.factor}),
+                              "rate_hz": sim.rate_hz, "cycle_s": sim.period_s}),
                   flush=True)
             while not stop.is_set() and not sim.shut_down:
                 with contextlib.suppress(TimeoutError):

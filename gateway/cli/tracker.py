@@ -58,8 +58,6 @@ def add_link_options(parser: argparse.ArgumentParser) -> None:
     """Options shared by `tracker` and `sim tracker`."""
     parser.add_argument("--config", help="tracker-link TOML file ([zenoh] endpoint, [tracker], [sim.tracker])")
     parser.add_argument("--endpoint", help=f"Zenoh endpoint (default {DEFAULT_ENDPOINT})")
-    parser.add_argument("--time-scale", type=float, default=1.0, metavar="K",
-                        help="cell time runs K times faster than the wall clock (default 1)")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -90,13 +88,13 @@ def _run(args: argparse.Namespace) -> int:
 
 async def _one_shot(args: argparse.Namespace) -> int:
     from gateway.tracker import TrackerLinkConfig, open_tracker_client
-    from runtime.clock import make_clock
+    from runtime.clock import Clock
     from runtime.zenoh_session import ZenohEndpoints, open_session
 
     link = read_link_file(args.config)
     config = TrackerLinkConfig.from_mapping(link.tracker)
     endpoint = args.endpoint or link.endpoint
-    clock = make_clock(args.time_scale)
+    clock = Clock()  # another process: wall time
     session = open_session(ZenohEndpoints(connect=(endpoint,)))
     try:
         async with open_tracker_client(config, clock, session) as client:

@@ -13,7 +13,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the `up` subcommand."""
     p = subparsers.add_parser("up", help="start the cell (built-in default or --config FILE) and serve until Ctrl-C")
     p.add_argument("--config", metavar="FILE", help="cell configuration (TOML); default: the built-in cell")
-    p.add_argument("--time-scale", type=float, metavar="K", help="run cell time K times faster (overrides config)")
+    p.add_argument("--time-scale", type=float, metavar="K",
+                   help="virtual cell time: at most K cell seconds per wall second, 0 = as fast as the cell goes "
+                        "(overrides [clock] time_scale)")
+    p.add_argument("--realtime", action="store_true", help="run in wall time (overrides [clock] mode)")
     p.add_argument("--modbus-port", type=int, metavar="PORT", help="Modbus TCP port (overrides plc.port)")
     p.set_defaults(func=_up)
 
@@ -22,17 +25,22 @@ def _up(args: argparse.Namespace) -> int:
     import dataclasses
 
     from gateway.cell import build_cell, load_config
+    from gateway.cli.common import CliFailure
+    from runtime.clock import run
 
     config = load_config(args.config)
+    if args.realtime:
+        config = dataclasses.replace(config, clock_mode="wall", time_scale=1.0)
     if args.time_scale is not None:
-        if not args.time_scale > 0:
-            from gateway.cli.common import CliFailure
-
-            raise CliFailure(f"--time-scale must be > 0, got {args.time_scale}")
+        if args.realtime or config.clock_mode != "virtual":
+            raise CliFailure("--time-scale needs virtual cell time ([clock] mode = \"virtual\", a simulated cell)")
+        if not args.time_scale >= 0:
+            raise CliFailure(f"--time-scale must be >= 0, got {args.time_scale}")
         config = dataclasses.replace(config, time_scale=args.time_scale)
     if args.modbus_port is not None:
         config = dataclasses.replace(config, plc=dataclasses.replace(config.plc, port=args.modbus_port))
-    asyncio.run(_serve(build_cell(config)))
+    virtual = config.clock_mode == "virtual"
+    run(_serve(build_cell(config)), virtual=virtual, pace=(config.time_scale or None) if virtual else None)
     return 0
 
 
@@ -44,8 +52,9 @@ async def _serve(cell) -> None:
             loop.add_signal_handler(sig, stop.set)
     async with cell:
         c = cell.config
+        clock = "wall time" if c.clock_mode == "wall" else (
+            f"virtual cell time x{c.time_scale:g}" if c.time_scale else "virtual cell time, unpaced")
         print(f"gateway up: Modbus TCP on {c.plc.host}:{c.plc.port} (unit id {c.plc.unit_id}, word order "
-              f"{c.plc.word_order}), tracker {c.tracker.kind}, time scale {c.time_scale:g}; Ctrl-C to stop",
-              flush=True)
+              f"{c.plc.word_order}), tracker {c.tracker.kind}, {clock}; Ctrl-C to stop", flush=True)
         await stop.wait()
     print("gateway up: stopped", file=sys.stderr, flush=True)

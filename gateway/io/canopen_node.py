@@ -31,12 +31,8 @@ class CanopenIONode(DigitalIO):
     heartbeat_timeout = 1.0
     #: Cell seconds between checks of the heartbeat age.
     monitor_period = 0.02
-    #: The silence must also last this many wall seconds (robust to event-loop stalls at high scale).
-    min_wall_heartbeat_timeout = 0.5
     #: Wall seconds an SDO transfer may take (canopen's own timer runs on the wall clock).
     sdo_timeout = 0.3
-    #: Lower bound of any wall-clock wait (s), so a fast scaled clock does not spin the CPU.
-    min_wall_period = 0.002
 
     def __init__(
         self, clock: Clock, node_id: int, channel: str, interface: str = "socketcan", bitrate: int | None = None
@@ -84,8 +80,8 @@ class CanopenIONode(DigitalIO):
 
     @property
     def effective_heartbeat_timeout(self) -> float:
-        """Cell seconds of heartbeat silence that take the link down (wall floor applied)."""
-        return max(self.heartbeat_timeout, self.clock.to_cell(self.min_wall_heartbeat_timeout))
+        """Cell seconds of heartbeat silence that take the link down."""
+        return self.heartbeat_timeout
 
     # -- heartbeat ---------------------------------------------------------------------------
     def _on_heartbeat_thread(self, state: int) -> None:
@@ -104,7 +100,7 @@ class CanopenIONode(DigitalIO):
         # The first bring-up does not wait for a heartbeat: the node may not produce one yet.
         await self._bring_up()
         while True:
-            await asyncio.sleep(max(self.min_wall_period, self.clock.to_wall(self.monitor_period)))
+            await self.clock.sleep(self.monitor_period)
             if self._link_up and self._last_heartbeat is not None:
                 silent = self.clock.now() - self._last_heartbeat
                 if silent > self.effective_heartbeat_timeout:

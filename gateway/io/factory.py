@@ -28,6 +28,8 @@ class IOConfig:
     channel: str = "can0"  #: canopen
     interface: str = "socketcan"  #: canopen (python-can interface; "virtual" in tests)
     node_id: int = 0x21  #: canopen
+    #: modbus: cell seconds between two reads of the inputs while no handshake edge is awaited.
+    poll_period_s: float = 0.01
 
     @classmethod
     def from_dict(cls, section: dict[str, Any]) -> IOConfig:
@@ -36,6 +38,8 @@ class IOConfig:
         if unknown:
             raise ConfigError(f"[io] has unknown keys {sorted(unknown)}; allowed: {sorted(cls.__dataclass_fields__)}")
         config = cls(**section)
+        if not (isinstance(config.poll_period_s, (int, float)) and 0 < config.poll_period_s <= 1.0):
+            raise ConfigError(f"[io] poll_period_s must be in (0, 1] s, got {config.poll_period_s!r}")
         if config.backend not in BACKENDS:
             raise ConfigError(f"[io] backend {config.backend!r} unknown; choose one of {sorted(BACKENDS)}")
         return config
@@ -50,5 +54,7 @@ def build_digital_io(config: IOConfig, clock: Clock, device: object | None = Non
     if config.backend == "virtual":
         return cls(clock, device)
     if config.backend == "modbus":
-        return cls(clock, config.host, config.port, config.device_id)
+        io = cls(clock, config.host, config.port, config.device_id)
+        io.poll_period = float(config.poll_period_s)
+        return io
     return cls(clock, config.node_id, config.channel, config.interface)

@@ -14,12 +14,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 
-from pymodbus.client import AsyncModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
 from gateway.io.base import DigitalIO, IOLinkError
 from gateway.io.lines import INPUT_LINES, OUTPUT_LINES
 from runtime.clock import Clock
+from runtime.modbus_client import CellModbusTcpClient
 
 #: First discrete input / coil of the Automation Interface lines on the module.
 DISCRETE_INPUT_BASE = 0
@@ -34,24 +34,20 @@ class ModbusRemoteIO(DigitalIO):
     #: Cell seconds between two reads of the input image.
     poll_period = 0.01
     #: ... while the gateway waits for a handshake edge (DIG IN 2 after go, ...): read at once and
-    #: then as often as `min_wall_period` allows, so an edge is seen within ~2 ms instead of a
-    #: whole poll period. Idle lines are read at `poll_period` only.
-    fast_poll_period = 0.0
+    #: then every `fast_poll_period`, so an edge is seen within ~2 ms instead of a whole poll
+    #: period. Idle lines are read at `poll_period` only.
+    fast_poll_period = 0.002
     #: Cell seconds a request may take before the module counts as not answering.
     response_timeout = 0.5
     #: Cell seconds between reconnect attempts while the link is down.
     reconnect_period = 0.2
-    #: Lower bound of any wall-clock wait (s), so a fast scaled clock does not spin the CPU.
-    min_wall_period = 0.002
-    #: Lower bound of the pymodbus request timeout (wall s).
-    min_wall_timeout = 0.5
 
     def __init__(self, clock: Clock, host: str, port: int, device_id: int = 1) -> None:
         super().__init__(clock)
         self.host = host
         self.port = port
         self.device_id = device_id
-        self._client: AsyncModbusTcpClient | None = None
+        self._client: CellModbusTcpClient | None = None
         self._task: asyncio.Task[None] | None = None
         self._lock = asyncio.Lock()
         self._wake = asyncio.Event()
@@ -64,12 +60,12 @@ class ModbusRemoteIO(DigitalIO):
         period = self.fast_poll_period if self._edge_waiters else self.poll_period
         self._wake.clear()
         with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(self._wake.wait(), max(self.min_wall_period, self.clock.to_wall(period)))
+            await self.clock.wait_for(self._wake.wait(), period)
 
-    def _new_client(self) -> AsyncModbusTcpClient:
-        timeout = max(self.min_wall_timeout, self.clock.to_wall(self.response_timeout))
-        return AsyncModbusTcpClient(
-            self.host, port=self.port, timeout=timeout, retries=0, reconnect_delay=0, reconnect_delay_max=0
+    def _new_client(self) -> CellModbusTcpClient:
+        return CellModbusTcpClient(
+            self.host, port=self.port, timeout=self.response_timeout, retries=0, reconnect_delay=0,
+            reconnect_delay_max=0,
         )
 
     async def _open(self) -> None:
@@ -85,20 +81,17 @@ class ModbusRemoteIO(DigitalIO):
             self._client.close()
             self._client = None
 
-    async def _sleep(self, cell_seconds: float) -> None:
-        await asyncio.sleep(max(self.min_wall_period, self.clock.to_wall(cell_seconds)))
-
     async def _poll_loop(self) -> None:
         while True:
             if self._client is None or not self._client.connected:
                 if not await self._connect():
-                    await self._sleep(self.reconnect_period)
+                    await self.clock.sleep(self.reconnect_period)
                     continue
             try:
                 image = await self._read_inputs()
             except IOLinkError as exc:
                 self._drop(str(exc))
-                await self._sleep(self.reconnect_period)
+                await self.clock.sleep(self.reconnect_period)
                 continue
             self._publish_inputs(image)
             await self._pause()

@@ -31,6 +31,7 @@ from gateway.robot.wire import RobotReport, RobotWireError, decode_report, encod
 from runtime.clock import Clock
 from runtime.errors import GatewayError
 from runtime.statetable import StateTable, Transition
+from runtime.zenoh_pubsub import CellPublisher, CellSubscriber
 
 ROBOT_LINK_TABLE = StateTable(
     name="robot_link",
@@ -102,8 +103,8 @@ class RobotLink:
         self._seq = itertools.count(1)
         self._reports: dict[int, asyncio.Future[RobotReport]] = {}
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._subscriber: zenoh.Subscriber | None = None
-        self._publisher: zenoh.Publisher | None = None
+        self._subscriber: CellSubscriber | None = None
+        self._publisher: CellPublisher | None = None
         self._fault: asyncio.Future[str] | None = None
         self._remove_fault_observer = None
         #: (cell_time, reason) of every aborted move.
@@ -115,16 +116,14 @@ class RobotLink:
     async def start(self) -> None:
         """Declare the stream's publisher and subscriber, watch the supervisor."""
         self._loop = asyncio.get_running_loop()
-        self._publisher = self.session.declare_publisher(
-            f"{self.prefix}/target", congestion_control=zenoh.CongestionControl.BLOCK
-        )
-        self._subscriber = self.session.declare_subscriber(f"{self.prefix}/state", self._on_sample)
+        self._publisher = CellPublisher(self.session, f"{self.prefix}/target")
+        self._subscriber = CellSubscriber(self.session, f"{self.prefix}/state", self._on_report_bytes)
         self._remove_fault_observer = self.supervisor.on_fault(self._on_fault)
 
     async def wait_stream_ready(self, timeout: float = 5.0) -> None:
         """Wait until the robot's target subscriber is matched (RobotLinkError after `timeout` cell s)."""
         start = self.clock.now()
-        while self._publisher is None or not self._publisher.matching_status.matching:
+        while self._publisher is None or not self._publisher.matching:
             if self.clock.now() - start > timeout:
                 raise RobotLinkError(
                     f"no robot subscribes to {self.prefix}/target after {timeout:g} s; "
@@ -138,15 +137,10 @@ class RobotLink:
             self._remove_fault_observer()
         for entity in (self._subscriber, self._publisher):
             if entity is not None:
-                entity.undeclare()
+                entity.close()
         self._subscriber = self._publisher = None
 
     # -- stream --------------------------------------------------------------------------------
-    def _on_sample(self, sample: zenoh.Sample) -> None:  # zenoh thread
-        payload = sample.payload.to_bytes()
-        if self._loop is not None and not self._loop.is_closed():
-            self._loop.call_soon_threadsafe(self._on_report_bytes, payload)
-
     def _on_report_bytes(self, payload: bytes) -> None:
         try:
             report = decode_report(payload)
@@ -196,14 +190,11 @@ class RobotLink:
             await self.go_given()
             budget = timeout if timeout is not None else self.move_timeout
             budget += self.probing_allowance if probing else 0.0
-            # In scaled time a simulated robot that falls behind the cell clock on a loaded host
-            # must not turn a slow report into a failure: the report wait has its own wall floor.
-            budget = max(budget, self.clock.to_cell(self.report_min_wall_timeout))
             report = await self._guarded(asyncio.shield(report_future), budget,
                                          f"robot did not report move {seq}")
             if report.status == "aborted":
                 # The robot saw WATCHDOG / go drop first; give the supervisor a moment to name the fault.
-                await asyncio.wait({self._fault}, timeout=self.clock.to_wall(self.fault_grace))
+                await asyncio.wait({self._fault}, timeout=self.fault_grace)
                 reason = self._fault.result() if self._fault.done() else report.message or "no reason given"
                 raise RobotLinkAborted(f"move aborted: robot stopped move {seq} ({report.message}); {reason}")
             if report.status == "rejected":
@@ -235,18 +226,11 @@ class RobotLink:
                           halts[0].cell_time if (touched and halts) else None,
                           report.pose_at_touch if touched else None)
 
-    #: No handshake wait times out in less than this much wall time (s): in scaled time a 2 s cell
-    #: timeout is 40 ms of wall time at 50x, shorter than a scheduling stall of a loaded host.
-    min_wall_timeout = 0.5
-    #: ... and the wait for the robot's report of a move, never less than this (wall s).
-    report_min_wall_timeout = 10.0
-
     async def _guarded(self, awaitable, timeout: float, what: str):
         """Await `awaitable` unless a supervisor fault or the cell-time timeout comes first."""
-        timeout = max(timeout, self.clock.to_cell(self.min_wall_timeout))
         task = asyncio.ensure_future(awaitable)
         assert self._fault is not None
-        done, _ = await asyncio.wait({task, self._fault}, timeout=self.clock.to_wall(timeout),
+        done, _ = await asyncio.wait({task, self._fault}, timeout=timeout,
                                      return_when=asyncio.FIRST_COMPLETED)
         if task in done:
             return task.result()

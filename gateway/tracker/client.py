@@ -56,7 +56,6 @@ class TrackerClient:
         self.clock = clock
         self.transport = transport
         self.consumer = CyclicConsumer(clock, profile, self.config.offline_timeout_s)
-        self.consumer.min_offline_wall_s = self.config.offline_min_wall_s
         self.master = CommandMaster(transport, clock, self.config, profile)
         self.consumer.link_listeners.append(self.master.on_link)
         self.consumer.frame_listeners.append(self.master.on_frame)

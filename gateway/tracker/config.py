@@ -28,6 +28,10 @@ DEFAULT_PROCESSING_TIMEOUTS: dict[str, float] = {
 }
 
 
+#: Settings of earlier versions that no longer exist (a config naming one gets a clear error).
+RETIRED_SETTINGS = frozenset({"offline_min_wall_s", "timeout_min_wall_s"})
+
+
 @dataclass(frozen=True)
 class TrackerLinkConfig:
     """Where the tracker's frames travel and how long the master waits for each step."""
@@ -38,11 +42,6 @@ class TrackerLinkConfig:
     tracker_id: str = "1"
     #: The link is offline when no frame arrived for this long (cell s).
     offline_timeout_s: float = 1.0
-    #: ... but never less than this much wall time (s): in scaled time a 1 s cell timeout is 20 ms of
-    #: wall time at 50x, shorter than a scheduling stall of a loaded host. 0 = no floor.
-    offline_min_wall_s: float = 0.0
-    #: Likewise the floor (wall s) of every state timeout of the master machine. 0 = no floor.
-    timeout_min_wall_s: float = 0.0
     #: How long a command waits for the master to be idle (link up, slave initialized) (cell s).
     ready_timeout_s: float = 5.0
     #: Timeout of each waiting state of the master machine (cell s); see DEFAULT_STATE_TIMEOUTS.
@@ -80,6 +79,10 @@ class TrackerLinkConfig:
         """Build from a parsed TOML table; unknown keys raise ConfigError."""
         known = {f.name for f in fields(cls)}
         extra = set(data) - known
+        retired = extra & RETIRED_SETTINGS
+        if retired:
+            raise ConfigError(f"tracker setting(s) {sorted(retired)} were removed: the cell clock never runs ahead "
+                              "of the gateway, so no timeout needs a wall-time floor; delete them")
         if extra:
             raise ConfigError(f"unknown tracker link setting(s) {sorted(extra)}; known: {sorted(known)}")
         kwargs = dict(data)

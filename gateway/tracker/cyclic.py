@@ -57,9 +57,6 @@ class CyclicConsumer:
 
     #: How many recent events are kept.
     EVENT_HISTORY = 200
-    #: Silence shorter than this much *wall* time never takes the link offline (0 = no floor); see
-    #: TrackerLinkConfig.offline_min_wall_s.
-    min_offline_wall_s = 0.0
 
     def __init__(self, clock: Clock, profile: TrackerProfile = DEFAULT_PROFILE, offline_timeout_s: float = 1.0) -> None:
         self.clock = clock
@@ -163,14 +160,9 @@ class CyclicConsumer:
         for frame_listener in list(self.frame_listeners):
             frame_listener(frame, m)
 
-    @property
-    def effective_offline_timeout_s(self) -> float:
-        """The offline timeout in cell s, never shorter than `min_offline_wall_s` of wall time."""
-        return max(self.offline_timeout_s, self.clock.to_cell(self.min_offline_wall_s))
-
     async def _watch(self) -> None:
         while True:
-            timeout = self.effective_offline_timeout_s
+            timeout = self.offline_timeout_s
             await self.clock.sleep(timeout / 4.0)
             last = self.last_frame_time
             if self.state == "online" and last is not None and self.clock.now() - last > timeout:

@@ -243,7 +243,6 @@ class CommandMaster:
             self._timer = None
         timeout = self.config.state_timeout(state, self._pending.command if self._pending else None)
         if timeout is not None and state in DEFAULT_STATE_TIMEOUTS:
-            timeout = max(timeout, self.clock.to_cell(self.config.timeout_min_wall_s))
             self._timer = asyncio.get_running_loop().create_task(self._time_out(self._epoch, state, timeout))
 
     async def _time_out(self, epoch: int, state: str, seconds: float) -> None:

@@ -1,18 +1,16 @@
 """Frame transport over Eclipse Zenoh: one sample per frame, one key per direction.
 
-Zenoh calls subscriber callbacks on its own threads; the payload is copied there and handed to
-the asyncio loop with ``loop.call_soon_threadsafe``, so receivers run on the loop like every
-other piece of the gateway.
+Built on runtime.zenoh_pubsub: receivers run on the asyncio loop, and on a virtual-time loop
+every frame in flight keeps the cell time still until it is delivered.
 """
 
 from __future__ import annotations
-
-import asyncio
 
 import zenoh
 
 from runtime.errors import TransportError
 from runtime.transport.base import FrameTransport
+from runtime.zenoh_pubsub import CellPublisher, CellSubscriber
 
 
 class ZenohFrameTransport(FrameTransport):
@@ -38,52 +36,29 @@ class ZenohFrameTransport(FrameTransport):
         self._congestion_control = congestion_control
         self._express = express
         self._priority = priority
-        self._publisher: zenoh.Publisher | None = None
-        self._subscriber: zenoh.Subscriber | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
+        self._publisher: CellPublisher | None = None
+        self._subscriber: CellSubscriber | None = None
 
     def _open(self) -> None:
-        self._loop = asyncio.get_running_loop()
+        self._publisher = CellPublisher(self._session, self.tx_key, congestion_control=self._congestion_control,
+                                        express=self._express, priority=self._priority)
         try:
-            self._publisher = self._session.declare_publisher(
-                self.tx_key, congestion_control=self._congestion_control, express=self._express,
-                priority=self._priority,
-            )
-            self._subscriber = self._session.declare_subscriber(self.rx_key, self._on_sample)
-        except zenoh.ZError as exc:
-            raise TransportError(
-                f"cannot declare Zenoh publisher {self.tx_key} / subscriber {self.rx_key}: {exc}"
-            ) from exc
-
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        # Runs on a Zenoh thread: copy the bytes here, process them on the loop.
-        loop = self._loop
-        if loop is None or loop.is_closed():
-            return
-        payload = sample.payload.to_bytes()
-        try:
-            loop.call_soon_threadsafe(self._deliver, payload)
-        except RuntimeError:  # the loop closed between the check and the call
-            pass
+            self._subscriber = CellSubscriber(self._session, self.rx_key, self._deliver)
+        except TransportError:
+            self._publisher.close()
+            self._publisher = None
+            raise
 
     def _send(self, payload: bytes) -> None:
         assert self._publisher is not None
-        try:
-            self._publisher.put(payload)
-        except zenoh.ZError as exc:
-            raise TransportError(f"cannot publish on {self.tx_key}: {exc}") from exc
+        self._publisher.put(payload)
 
     def matching(self) -> bool:
         """True when some subscriber on the bus receives what this end sends."""
-        if self._publisher is None:
-            return False
-        return bool(self._publisher.matching_status.matching)
+        return self._publisher is not None and self._publisher.matching
 
     def _close(self) -> None:
         for entity in (self._subscriber, self._publisher):
             if entity is not None:
-                try:
-                    entity.undeclare()
-                except zenoh.ZError:
-                    pass  # the session closed first; nothing left to release
+                entity.close()
         self._subscriber = self._publisher = None

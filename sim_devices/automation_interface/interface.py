@@ -35,11 +35,6 @@ class AutomationInterface:
 
     #: Cell seconds without a HEARTBEAT toggle after which WATCHDOG falls.
     watchdog_silence = 2.0
-    #: Cell seconds between two checks of the heartbeat age.
-    check_period = 0.01
-    #: WATCHDOG also waits this many *wall* seconds of silence, so a fast scaled clock on a
-    #: loaded machine (event-loop stalls of tens of ms) does not trip it spuriously.
-    min_wall_silence = 0.5
 
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
@@ -51,8 +46,7 @@ class AutomationInterface:
         self._touching = False
         self._listeners: list[Callable[[int], None]] = []
         self._task: asyncio.Task[None] | None = None
-        #: Fault injection: hold WATCHDOG low whatever the heartbeat does.
-        self.watchdog_forced_low = False
+        self._forced_low = False
         #: (cell_time, touching) of every HALT change, for tests.
         self.halt_log: list[tuple[float, bool]] = []
 
@@ -69,22 +63,31 @@ class AutomationInterface:
                 await self._task
             self._task = None
 
+    @property
+    def watchdog_forced_low(self) -> bool:
+        """Fault injection: hold WATCHDOG low whatever the heartbeat does."""
+        return self._forced_low
+
+    @watchdog_forced_low.setter
+    def watchdog_forced_low(self, forced: bool) -> None:
+        self._forced_low = forced
+        self._check_watchdog()
+
     async def _watchdog_loop(self) -> None:
+        # Wakes when the heartbeat would be silent for `watchdog_silence` (a toggle moves that on).
         while True:
             self._check_watchdog()
-            await self.clock.sleep(self.check_period)
+            if self._last_toggle is None:
+                await self.clock.sleep(self.watchdog_silence)
+            else:
+                await self.clock.sleep_until(self._last_toggle + self.watchdog_silence + 1e-6)
 
     def _check_watchdog(self) -> None:
-        silent = self._last_toggle is None or self.clock.now() - self._last_toggle > self.effective_silence
+        silent = self._last_toggle is None or self.clock.now() - self._last_toggle > self.watchdog_silence
         alive = not silent and not self.watchdog_forced_low
         if alive != self._watchdog:
             self._watchdog = alive
             self._changed()
-
-    @property
-    def effective_silence(self) -> float:
-        """Cell seconds of heartbeat silence that drop WATCHDOG (watchdog_silence, wall floor applied)."""
-        return max(self.watchdog_silence, self.clock.to_cell(self.min_wall_silence))
 
     # -- gateway side (I/O image) ----------------------------------------------------------------
     def input_image(self) -> int:

@@ -10,7 +10,7 @@ import asyncio
 import dataclasses
 import json
 
-from runtime.clock import make_clock
+from runtime.clock import Clock
 from sim_devices.line_plc.plc import SimLinePlc
 
 
@@ -23,13 +23,12 @@ def main() -> int:
     p.add_argument("--action", type=int, default=2, help="PlcAction to run each cycle (default 2 stationary)")
     p.add_argument("--mode", type=int, default=1, help="StationaryMode for action 2 (default 1 fast)")
     p.add_argument("--cycles", type=int, default=1)
-    p.add_argument("--time-scale", type=float, default=1.0, help="must match the gateway's")
     args = p.parse_args()
     return asyncio.run(_run(args))
 
 
 async def _run(args: argparse.Namespace) -> int:
-    plc = SimLinePlc(args.host, args.port, args.unit_id, make_clock(args.time_scale))
+    plc = SimLinePlc(args.host, args.port, args.unit_id, Clock())
     await plc.connect()
     failures = 0
     try:

@@ -10,11 +10,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from pymodbus.client import AsyncModbusTcpClient
 from pymodbus.pdu import ModbusPDU
 
 from protocol.registers import WordOrder, decode_value, encode_value
 from runtime.clock import Clock, RealClock
+from runtime.modbus_client import CellModbusTcpClient
 from sim_devices.line_plc import addresses as addr
 
 
@@ -68,7 +68,7 @@ class SimLinePlc:
         self.host, self.port, self.unit_id = host, port, unit_id
         self.clock = clock or RealClock()
         self.word_order = WordOrder(word_order)
-        self.client = AsyncModbusTcpClient(host, port=port, timeout=2, retries=0)
+        self.client = CellModbusTcpClient(host, port=port, timeout=2, retries=0)
 
     async def connect(self) -> None:
         """Open the connection; raises ConnectionError when the gateway does not answer."""
@@ -244,6 +244,6 @@ class SimLinePlc:
         await self.start_action(action, arguments)
         await self.wait_for(lambda f: f.busy, self.ready_timeout_s, "Busy")
         self.client.close()
-        self.client = AsyncModbusTcpClient(self.host, port=self.port, timeout=2, retries=0)
+        self.client = CellModbusTcpClient(self.host, port=self.port, timeout=2, retries=0)
         await self.connect()
         return await self.finish_action(action)

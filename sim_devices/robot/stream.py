@@ -18,6 +18,7 @@ from dataclasses import asdict
 
 import zenoh
 
+from runtime.zenoh_pubsub import CellPublisher, CellSubscriber
 from sim_devices.robot.robot import MoveReport, RobotTarget, SimRobot
 
 log = logging.getLogger(__name__)
@@ -53,37 +54,34 @@ class RobotStreamServer:
         self.session = session
         self.prefix = prefix
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._subscriber: zenoh.Subscriber | None = None
-        self._publisher: zenoh.Publisher | None = None
+        self._subscriber: CellSubscriber | None = None
+        self._publisher: CellPublisher | None = None
         self.rejected_messages = 0
 
     async def start(self) -> None:
         """Declare the subscriber and the publisher."""
         self._loop = asyncio.get_running_loop()
-        self._publisher = self.session.declare_publisher(
-            f"{self.prefix}/state", congestion_control=zenoh.CongestionControl.BLOCK
-        )
-        self._subscriber = self.session.declare_subscriber(f"{self.prefix}/target", self._on_sample)
+        self._publisher = CellPublisher(self.session, f"{self.prefix}/state")
+        self._subscriber = CellSubscriber(self.session, f"{self.prefix}/target", self._on_sample)
         self.robot.add_report_listener(self._publish)
 
     async def stop(self) -> None:
         """Undeclare."""
         if self._subscriber is not None:
-            self._subscriber.undeclare()
+            self._subscriber.close()
             self._subscriber = None
         if self._publisher is not None:
-            self._publisher.undeclare()
+            self._publisher.close()
             self._publisher = None
 
-    def _on_sample(self, sample: zenoh.Sample) -> None:  # zenoh thread
+    def _on_sample(self, payload: bytes) -> None:  # on the loop
         try:
-            target = decode_target(sample.payload.to_bytes())
+            target = decode_target(payload)
         except (ValueError, KeyError, TypeError) as exc:
             self.rejected_messages += 1
             log.warning("robot stream: malformed target ignored: %s", exc)
             return
-        if self._loop is not None and not self._loop.is_closed():
-            self._loop.call_soon_threadsafe(self.robot.submit, target)
+        self.robot.submit(target)
 
     def _publish(self, report: MoveReport) -> None:
         if self._publisher is not None:

@@ -5,10 +5,9 @@ transition of its command-interface machine (so every status is on the wire for 
 frame), and publishes one 88-byte input frame: the cyclic measurement of its target (or the held
 stationary result while Completed) plus the command response.
 
-Cycle rate: `rate_hz` is in cell time (250 Hz default, at most 1 kHz as on the device). In
-scaled time that would mean K * rate_hz frames per wall second, so the wall publishing rate is
-capped at `max_wall_rate_hz` (default 1 kHz): the cell-time cycle then stretches to
-``clock.to_cell(1 / max_wall_rate_hz)``. Durations and timeouts stay in cell time either way.
+Cycle rate: `rate_hz` is in cell time (250 Hz default, at most 1 kHz as on the device). The
+first frame goes out one cycle after `start`, so a cell that starts its devices and then waits
+for its Zenoh routes (runtime.zenoh_pubsub.wait_for_routes) loses none.
 
 The device meets the gateway only on the wire (a `runtime.transport.FrameTransport`).
 """
@@ -123,7 +122,6 @@ class SimTracker:
         *,
         noise: NoiseModel | None = None,
         timing: JobTiming | None = None,
-        max_wall_rate_hz: float | None = 1000.0,
         initial_job_id: int = 1,
         initially_locked: bool = True,
         known_targets: dict[int, str] | None = None,
@@ -140,7 +138,6 @@ class SimTracker:
         self.rate_hz = float(rate_hz)
         self.noise = noise if noise is not None else NoiseModel(seed=seed)
         self.timing = timing or JobTiming()
-        self.max_wall_rate_hz = max_wall_rate_hz
         self.initial_job_id = initial_job_id
         #: Target IDs defined on the tracker (Set Target ID accepts only these).
         self.known_targets = dict(known_targets or {0: "T-Mac", 1: "RRR 1.5in", 2: "RRR 0.5in"})
@@ -177,11 +174,8 @@ class SimTracker:
 
     @property
     def period_s(self) -> float:
-        """The cell-time bus cycle actually used (see the module docstring on the wall cap)."""
-        period = 1.0 / self.rate_hz
-        if self.max_wall_rate_hz:
-            period = max(period, self.clock.to_cell(1.0 / self.max_wall_rate_hz))
-        return period
+        """The cell-time bus cycle."""
+        return 1.0 / self.rate_hz
 
     @property
     def job_id(self) -> int:
@@ -281,7 +275,8 @@ class SimTracker:
             log.warning("simulated tracker dropped a malformed request: %s", exc)
 
     async def _run(self) -> None:
-        next_tick = self.clock.now()
+        next_tick = self.clock.now() + self.period_s
+        await self.clock.sleep_until(next_tick)
         while True:
             now = self.clock.now()
             self.step(now)

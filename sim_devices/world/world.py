@@ -71,6 +71,8 @@ class World:
         self._history_T: list[NDArray[np.float64]] = []
         self._touching = False
         self._tip_centre: Vector | None = None
+        #: (ball centre, exact clearance) of the last exact contact test (None: test the next pose).
+        self._clearance_at: tuple[Vector, float] | None = None
         self._listeners: list[ContactListener] = []
         self.contacts: list[Contact] = []
         #: Fault injection: the tracker's beam is blocked (tmac_pose returns None).
@@ -80,6 +82,7 @@ class World:
         """Put the part of another world configuration on the table (the line delivers the next part)."""
         self.config = replace(self.config, part=config.part, T_table_part=config.T_table_part)
         self.T_tracker_part = compose(self.T_tracker_table, config.T_table_part)
+        self._clearance_at = None
         del self.solids[self._table_solid_count:]
         for solid in part_solids(config):
             self.solids.append((solid, compose(self.T_tracker_part, solid.T_parent_local)))
@@ -134,7 +137,15 @@ class World:
         previous = self._tip_centre
         self._record(cell_time, T_tracker_tmac)
         self._tip_centre = centre
+        # A signed distance changes at most as fast as the point moves: while the ball is far from
+        # every surface, the last exact clearance bounds this one (margin 2 for the approximate
+        # SDFs), and the exact evaluation is skipped. The result is the same, step for step.
+        if not self._touching and self._clearance_at is not None:
+            moved = float(np.linalg.norm(centre - self._clearance_at[0]))
+            if self._clearance_at[1] - 2.0 * moved > 0.0:
+                return False
         clearance, name = self.ball_clearance(centre)
+        self._clearance_at = (centre, clearance)
         touching = clearance <= 0.0
         if touching and not self._touching:
             self.contacts.append(self._locate_contact(previous, centre, name, cell_time))

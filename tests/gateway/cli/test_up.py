@@ -64,7 +64,6 @@ endpoint = "tcp/127.0.0.1:{free_tcp_port()}"
 offline_timeout_s = 5.0
 [sim.tracker]
 noise = false
-max_wall_rate_hz = 500.0
 target_position_mm = [1500.0, 1800.0, 700.0]
 """)
     port = free_tcp_port()

@@ -35,7 +35,6 @@ ready_timeout_s = 10.0
 state_timeouts = {{ waiting_init = 10.0, requested = 5.0, started = 5.0, releasing = 5.0, aborting = 5.0 }}
 [sim.tracker]
 noise = false
-max_wall_rate_hz = 500.0
 target_position_mm = {list(TARGET_MM)}
 target_abc_deg = {list(TARGET_ABC)}
 """

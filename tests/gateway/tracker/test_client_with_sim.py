@@ -27,8 +27,7 @@ async def cell():
     clock = ScaledClock(SCALE)
     bus = VirtualBus()
     keys = tracker_pdo_keys("cell", "1")
-    sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off(),
-                     max_wall_rate_hz=500)
+    sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off())
     client = TrackerClient(bus.transport(*keys.master()), clock, robust_config())
     async with sim, client:
         await client.wait_ready()
@@ -109,8 +108,7 @@ async def test_job_ids_follow_the_slave_across_the_wrap():
     clock = ScaledClock(SCALE)
     bus = VirtualBus()
     keys = tracker_pdo_keys("cell", "wrap")
-    sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off(),
-                     max_wall_rate_hz=500, initial_job_id=254)
+    sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off(), initial_job_id=254)
     client = TrackerClient(bus.transport(*keys.master()), clock, robust_config())
     async with sim, client:
         await client.wait_ready()
@@ -194,8 +192,7 @@ async def test_noisy_cyclic_samples_scatter_as_modelled():
     bus = VirtualBus()
     keys = tracker_pdo_keys("cell", "noisy")
     noise = NoiseModel(seed=11)
-    sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=noise,
-                     max_wall_rate_hz=1000)
+    sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=noise)
     client = TrackerClient(bus.transport(*keys.master()), clock, robust_config())
     async with sim, client:
         await client.wait_ready()

@@ -34,7 +34,7 @@ async def zcell(sessions, request):
     prefix = f"test/{request.node.name.replace('[', '_').replace(']', '')}"
     clock = ScaledClock(20.0)
     sim = SimTracker(sim_tracker_transport(sim_session, prefix, "1"), clock, FixedTarget(T_TRACKER_TMAC),
-                     noise=NoiseModel.off(), max_wall_rate_hz=500)
+                     noise=NoiseModel.off())
     config = robust_config(key_prefix=prefix)
     async with sim, open_tracker_client(config, clock, gateway_session) as client:
         await client.wait_ready()

@@ -280,8 +280,7 @@ def test_rate_limits():
     bus = VirtualBus()
     with pytest.raises(ValueError, match="1000"):
         SimTracker(bus.transport("a", "b"), ScaledClock(1.0), FixedTarget(None), rate_hz=2000)
-    sim = SimTracker(bus.transport("a", "b"), ScaledClock(50.0), FixedTarget(None), rate_hz=250,
-                     max_wall_rate_hz=1000)
+    sim = SimTracker(bus.transport("a", "b"), ScaledClock(50.0), FixedTarget(None), rate_hz=250)
     assert sim.period_s == pytest.approx(0.05)  # 1 ms wall at 50x
     sim = SimTracker(bus.transport("a", "b"), ScaledClock(1.0), FixedTarget(None), rate_hz=250)
     assert sim.period_s == pytest.approx(0.004)

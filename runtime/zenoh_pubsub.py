@@ -1,0 +1,209 @@
+"""Zenoh publishers and subscribers that the cell clock can count.
+
+Zenoh delivers a sample on one of its own threads; the subscriber here copies the payload there
+and hands it to the asyncio loop with ``loop.call_soon_threadsafe``, so handlers run on the loop
+like everything else. On a virtual-time loop (runtime.clock) each ``put`` also counts one sample
+in flight for every counted subscriber in this process whose key matches and that the publisher
+can reach (its matching status), and the delivery on the loop ends the count: the cell time does
+not move while a sample is between a publisher and a subscriber of the cell. Subscribers of
+outside observers (a plant client, a test's spy) are not counted (``counted=False``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from runtime.clock import CellGate, current_gate
+from runtime.errors import TransportError
+
+#: Called on the asyncio loop with each received payload.
+PayloadHandler = Callable[[bytes], None]
+
+
+class _Registry:
+    """The counted subscribers and cell publishers of one virtual-time loop."""
+
+    def __init__(self) -> None:
+        self.subscribers: list[CellSubscriber] = []
+        self.publishers: list[CellPublisher] = []
+        self._matches: dict[str, list[CellSubscriber]] = {}
+
+    def add(self, subscriber: CellSubscriber) -> None:
+        self.subscribers.append(subscriber)
+        self._matches.clear()
+
+    def remove(self, subscriber: CellSubscriber) -> None:
+        if subscriber in self.subscribers:
+            self.subscribers.remove(subscriber)
+            self._matches.clear()
+
+    def matching(self, key: str) -> list[CellSubscriber]:
+        found = self._matches.get(key)
+        if found is None:
+            expr = zenoh.KeyExpr(key)
+            found = self._matches[key] = [s for s in self.subscribers if s.key_expr.intersects(expr)]
+        return found
+
+
+def _registry(gate: CellGate) -> _Registry:
+    registry = getattr(gate, "zenoh", None)
+    if registry is None:
+        registry = _Registry()
+        gate.zenoh = registry  # type: ignore[attr-defined]
+    return registry
+
+
+class CellSubscriber:
+    """A Zenoh subscriber whose handler runs on the asyncio loop (create it on the loop)."""
+
+    def __init__(self, session: zenoh.Session, key: str, handler: PayloadHandler, *, counted: bool = True) -> None:
+        self.key = key
+        self.key_expr = zenoh.KeyExpr(key)
+        self._handler = handler
+        self._loop = asyncio.get_running_loop()
+        self._gate = current_gate() if counted else None
+        #: Hold tokens of samples counted in flight towards this subscriber (oldest first).
+        self._pending: deque[int] = deque()
+        self._closed = False
+        try:
+            self._subscriber = session.declare_subscriber(key, self._on_sample)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot declare Zenoh subscriber {key}: {exc}") from exc
+        if self._gate is not None:
+            _registry(self._gate).add(self)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:  # a Zenoh thread
+        loop = self._loop
+        if self._closed or loop.is_closed():
+            return
+        payload = sample.payload.to_bytes()
+        try:
+            loop.call_soon_threadsafe(self._deliver, payload)
+        except RuntimeError:  # the loop closed between the check and the call
+            pass
+
+    def _deliver(self, payload: bytes) -> None:
+        if self._pending and self._gate is not None:
+            self._gate.release(self._pending.popleft())
+        if not self._closed:
+            self._handler(payload)
+
+    def expect(self, gate: CellGate) -> None:
+        """Count one sample in flight towards this subscriber (called by the publisher)."""
+        if not self._closed:
+            self._pending.append(gate.acquire(f"Zenoh sample on {self.key}"))
+
+    def close(self) -> None:
+        """Undeclare; samples still counted towards it are released."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._gate is not None:
+            _registry(self._gate).remove(self)
+            while self._pending:
+                self._gate.release(self._pending.popleft())
+        try:
+            self._subscriber.undeclare()
+        except zenoh.ZError:
+            pass  # the session closed first
+
+
+class CellPublisher:
+    """A Zenoh publisher that counts its samples in flight to the cell's subscribers."""
+
+    def __init__(self, session: zenoh.Session, key: str, *,
+                 congestion_control: zenoh.CongestionControl = zenoh.CongestionControl.BLOCK,
+                 express: bool = True, priority: zenoh.Priority | None = None) -> None:
+        self.key = key
+        kwargs: dict[str, Any] = {"congestion_control": congestion_control, "express": express}
+        if priority is not None:
+            kwargs["priority"] = priority
+        try:
+            self._publisher = session.declare_publisher(key, **kwargs)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot declare Zenoh publisher {key}: {exc}") from exc
+        self._gate = current_gate()
+        self._listener: Any = None
+        #: Last matching status reported by Zenoh (kept by a matching listener on a counted loop).
+        self._matching = False
+        if self._gate is not None:
+            _registry(self._gate).publishers.append(self)
+            self._listener = self._publisher.declare_matching_listener(self._on_matching)
+            self._matching = self._query_matching()
+
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:  # a Zenoh thread
+        self._matching = bool(status.matching)
+
+    def _query_matching(self) -> bool:
+        try:
+            return bool(self._publisher.matching_status.matching)
+        except zenoh.ZError:
+            return False
+
+    @property
+    def matching(self) -> bool:
+        """True when some subscriber on the bus receives what this publisher sends."""
+        if self._listener is not None:
+            return self._matching or self._query_matching()
+        return self._query_matching()
+
+    def put(self, payload: bytes | str) -> None:
+        """Publish one sample; raises TransportError when Zenoh refuses it."""
+        gate = self._gate
+        if gate is not None:
+            targets = _registry(gate).matching(self.key)
+            if targets and (self._matching or self._query_matching()):
+                for subscriber in targets:
+                    subscriber.expect(gate)
+        try:
+            self._publisher.put(payload)
+        except zenoh.ZError as exc:
+            raise TransportError(f"cannot publish on {self.key}: {exc}") from exc
+
+    def close(self) -> None:
+        """Undeclare."""
+        if self._gate is not None:
+            publishers = _registry(self._gate).publishers
+            if self in publishers:
+                publishers.remove(self)
+            self._gate = None
+        try:
+            if self._listener is not None:
+                self._listener.undeclare()
+                self._listener = None
+            self._publisher.undeclare()
+        except zenoh.ZError:
+            pass
+
+
+async def wait_for_routes(timeout_wall_s: float = 5.0) -> list[str]:
+    """Wait (cell time held) until every cell publisher reaches its counted subscribers.
+
+    Zenoh propagates a subscription to the other sessions asynchronously; a sample published
+    before that is lost. The simulated cell calls this once its components are declared, so the
+    first cell second already runs on complete routes. Returns the keys still unrouted at the
+    timeout (empty when all are routed); a no-op on a wall-time loop.
+    """
+    gate = current_gate()
+    if gate is None:
+        return []
+    registry = _registry(gate)
+    deadline = time.monotonic() + timeout_wall_s
+    token = gate.acquire("Zenoh route set-up")
+    try:
+        while True:
+            missing = [p.key for p in registry.publishers if registry.matching(p.key) and not p.matching]
+            if not missing or time.monotonic() > deadline:
+                return missing
+            await asyncio.to_thread(time.sleep, 0.002)
+    finally:
+        gate.release(token)
+
+
+__all__ = ["CellPublisher", "CellSubscriber", "PayloadHandler", "wait_for_routes"]
