@@ -52,7 +52,6 @@ from gateway.cycles.orchestrator import CycleOrchestrator, FeatureSteps, MoveOut
 from gateway.cycles.tracker_port import ClientTrackerPort
 from gateway.io.base import DigitalIO
 from gateway.io.factory import IOConfig
-from gateway.io.lines import CONFIRMED_GO, Line
 from gateway.io.modbus_remote import ModbusRemoteIO
 from gateway.robot.factory import build_robot_side
 from gateway.robot.link import RobotLink
@@ -61,6 +60,7 @@ from gateway.robot.pose import KukaPose
 from gateway.storage import Store
 from gateway.tracker import TrackerClient, TrackerLinkConfig
 from gateway.tracker.client import master_transport, stationary_mode
+from protocol.io_lines import CONFIRMED_GO, Line
 from protocol.transforms import from_kuka, rotate, to_kuka
 from runtime.clock import RealClock
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session

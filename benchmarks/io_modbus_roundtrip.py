@@ -23,9 +23,9 @@ import time
 
 from pymodbus.client import AsyncModbusTcpClient
 
-from gateway.io.lines import Line
 from gateway.io.modbus_remote import ModbusRemoteIO
 from gateway.io.supervisor import AutomationInterfaceSupervisor
+from protocol.io_lines import Line
 from runtime.clock import RealClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.modbus_module import ModbusIOModule

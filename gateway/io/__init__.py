@@ -6,6 +6,6 @@ backend's transport library is only imported when that backend is configured.
 """
 
 from gateway.io.base import DigitalIO, EdgeEvent, IOLinkError, LinkEvent
-from gateway.io.lines import INPUT_LINES, OUTPUT_LINES, Line
+from protocol.io_lines import INPUT_LINES, OUTPUT_LINES, Line
 
 __all__ = ["INPUT_LINES", "OUTPUT_LINES", "DigitalIO", "EdgeEvent", "IOLinkError", "Line", "LinkEvent"]

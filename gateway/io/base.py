@@ -13,7 +13,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from gateway.io.lines import INPUT_LINES, OUTPUT_LINES, Line, pack_outputs, unpack_inputs
+from protocol.io_lines import INPUT_LINES, OUTPUT_LINES, Line, pack_outputs, unpack_inputs
 from runtime.clock import Clock
 from runtime.errors import DeviceTimeout, TransportError
 

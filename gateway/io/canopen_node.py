@@ -17,6 +17,7 @@ from canopen.sdo.exceptions import SdoError
 
 from gateway.io.base import DigitalIO, IOLinkError
 from gateway.io.cia401 import PRODUCER_HEARTBEAT_TIME, READ_INPUT_8BIT, io_node_object_dictionary
+from protocol.io_lines import pack_outputs
 from runtime.clock import Clock
 
 
@@ -143,8 +144,6 @@ class CanopenIONode(DigitalIO):
         self._publish_inputs_threadsafe(int(pdo_map[0].raw))
 
     def _current_output_image(self) -> int:
-        from gateway.io.lines import pack_outputs
-
         return pack_outputs(self._outputs)
 
     # -- outputs -----------------------------------------------------------------------------

@@ -1,6 +1,6 @@
 """Modbus TCP remote I/O backend: the gateway is a Modbus client of an I/O module.
 
-Map (the same as a plain remote I/O coupler; see gateway/io/lines.py):
+Map (the same as a plain remote I/O coupler; the codec is protocol/io_lines.py):
 
     discrete inputs 0..4   DIG IN 1, DIG IN 2, DIG IN 3, HALT, WATCHDOG   (FC 2, polled)
     coils 0..3             DIG OUT 1, DIG OUT 2, DIG OUT 3, HEARTBEAT     (FC 15 on every write)
@@ -18,12 +18,16 @@ from pymodbus.client import AsyncModbusTcpClient
 from pymodbus.exceptions import ModbusException
 
 from gateway.io.base import DigitalIO, IOLinkError
-from gateway.io.lines import INPUT_LINES, OUTPUT_LINES
+from protocol.errors import ProtocolError
+from protocol.io_lines import (
+    COIL_BASE,
+    DISCRETE_INPUT_BASE,
+    INPUT_COUNT,
+    coils_from_outputs,
+    inputs_from_discrete,
+    pack_outputs,
+)
 from runtime.clock import Clock
-
-#: First discrete input / coil of the Automation Interface lines on the module.
-DISCRETE_INPUT_BASE = 0
-COIL_BASE = 0
 
 
 class ModbusRemoteIO(DigitalIO):
@@ -130,8 +134,6 @@ class ModbusRemoteIO(DigitalIO):
         self._set_link(False, reason)
 
     def _output_image(self) -> int:
-        from gateway.io.lines import pack_outputs
-
         return pack_outputs(self._outputs)
 
     async def _read_inputs(self) -> int:
@@ -140,9 +142,7 @@ class ModbusRemoteIO(DigitalIO):
             raise IOLinkError("Modbus I/O module not connected")
         async with self._lock:
             try:
-                rr = await client.read_discrete_inputs(
-                    DISCRETE_INPUT_BASE, count=len(INPUT_LINES), device_id=self.device_id
-                )
+                rr = await client.read_discrete_inputs(DISCRETE_INPUT_BASE, count=INPUT_COUNT, device_id=self.device_id)
             except (TimeoutError, ModbusException, OSError) as exc:
                 _reraise_cancellation()
                 raise IOLinkError(
@@ -151,7 +151,10 @@ class ModbusRemoteIO(DigitalIO):
                 ) from exc
         if rr.isError():
             raise IOLinkError(f"Modbus I/O module {self.host}:{self.port} refused the input read: {rr}")
-        return sum(1 << i for i, bit in enumerate(rr.bits[: len(INPUT_LINES)]) if bit)
+        try:
+            return inputs_from_discrete(rr.bits)
+        except ProtocolError as exc:
+            raise IOLinkError(f"Modbus I/O module {self.host}:{self.port} sent a malformed input read: {exc}") from exc
 
     async def _write_image(self, image: int) -> None:
         if self._client is None or not self._client.connected:
@@ -162,7 +165,7 @@ class ModbusRemoteIO(DigitalIO):
         client = self._client
         if client is None:
             raise IOLinkError("Modbus I/O module not connected")
-        bits = [bool(image >> i & 1) for i in range(len(OUTPUT_LINES))]
+        bits = coils_from_outputs(image)
         async with self._lock:
             try:
                 rr = await client.write_coils(COIL_BASE, bits, device_id=self.device_id)

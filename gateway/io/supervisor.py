@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from transitions import Machine, MachineError
 
 from gateway.io.base import DigitalIO, EdgeEvent, IOLinkError, LinkEvent
-from gateway.io.lines import Line
+from protocol.io_lines import Line
 from runtime.clock import Clock
 from runtime.statetable import StateTable, Transition
 

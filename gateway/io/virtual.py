@@ -11,7 +11,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 from gateway.io.base import DigitalIO, IOLinkError
-from gateway.io.lines import INPUT_LINES, Line, input_bit
+from protocol.io_lines import INPUT_LINES, Line, input_bit, output_bit
 from runtime.clock import Clock
 
 
@@ -65,8 +65,6 @@ class VirtualIOModule:
 
     def output(self, line: Line) -> bool:
         """Level of an output line as last written by the gateway."""
-        from gateway.io.lines import output_bit
-
         return bool(self.output_image >> output_bit(line) & 1)
 
 

@@ -24,10 +24,10 @@ import zenoh
 from transitions.extensions.asyncio import AsyncMachine
 
 from gateway.io.base import DigitalIO, IOLinkError, IOTimeout
-from gateway.io.lines import CONFIRMED_GO, POSITION_REACHED, PROGRAM_ACTIVE, Line
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.robot.pose import KukaPose
 from gateway.robot.wire import RobotReport, RobotWireError, decode_report, encode_target
+from protocol.io_lines import CONFIRMED_GO, POSITION_REACHED, PROGRAM_ACTIVE, Line
 from runtime.clock import Clock
 from runtime.errors import GatewayError
 from runtime.statetable import StateTable, Transition

@@ -5,9 +5,8 @@
     gateway HEARTBEAT toggles -> WATCHDOG (falls after `watchdog_silence` without a toggle)
 
 While WATCHDOG is low the robot's $IN[1] reads low whatever the gateway wrote (safe state).
-Image bit layout (the wire contract, see docs/automation-interface.md): inputs to the gateway
-bit 0..4 = DIG IN 1, DIG IN 2, DIG IN 3, HALT, WATCHDOG; outputs from the gateway bit 0..3 =
-DIG OUT 1, DIG OUT 2, DIG OUT 3, HEARTBEAT.
+The image bit layout (the wire contract, docs/automation-interface.md) is protocol/io_lines.py,
+shared with the gateway.
 """
 
 from __future__ import annotations
@@ -16,18 +15,23 @@ import asyncio
 import contextlib
 from collections.abc import Callable
 
+from protocol.io_lines import (
+    CONFIRMED_GO,
+    DIG_IN_LINES,
+    DIG_OUT_LINES,
+    OUTPUT_LINES,
+    POSITION_REACHED,
+    PROGRAM_ACTIVE,
+    Line,
+    pack_inputs,
+    unpack_outputs,
+)
 from runtime.clock import Clock
 
-DIG_IN_BITS = {1: 0, 2: 1, 3: 2}
-HALT_BIT = 3
-WATCHDOG_BIT = 4
-DIG_OUT_BITS = {1: 0, 2: 1, 3: 2}
-HEARTBEAT_BIT = 3
-
-#: Robot output number -> DIG IN line it is wired to.
-ROBOT_OUT_TO_DIG_IN = {2: 1, 3: 2}
-#: Robot input number -> DIG OUT line it is wired to.
-ROBOT_IN_FROM_DIG_OUT = {1: 1}
+#: Robot output number -> the input line it is wired to ($OUT[2] program active, $OUT[3] reached).
+ROBOT_OUT_TO_LINE: dict[int, Line] = {2: PROGRAM_ACTIVE, 3: POSITION_REACHED}
+#: Robot input number -> the output line it is wired to ($IN[1] confirmed go).
+ROBOT_IN_FROM_LINE: dict[int, Line] = {1: CONFIRMED_GO}
 
 
 class AutomationInterface:
@@ -43,8 +47,8 @@ class AutomationInterface:
 
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
-        self._dig_in = {1: False, 2: False, 3: False}
-        self._dig_out = {1: False, 2: False, 3: False}
+        self._dig_in: dict[Line, bool] = dict.fromkeys(DIG_IN_LINES.values(), False)
+        self._outputs: dict[Line, bool] = dict.fromkeys(OUTPUT_LINES, False)
         self._heartbeat_level = False
         self._last_toggle: float | None = None
         self._watchdog = False
@@ -89,18 +93,12 @@ class AutomationInterface:
     # -- gateway side (I/O image) ----------------------------------------------------------------
     def input_image(self) -> int:
         """Input image byte the gateway reads."""
-        image = sum(1 << bit for n, bit in DIG_IN_BITS.items() if self._dig_in[n])
-        if not self._touching:
-            image |= 1 << HALT_BIT
-        if self._watchdog:
-            image |= 1 << WATCHDOG_BIT
-        return image
+        return pack_inputs({**self._dig_in, Line.HALT: not self._touching, Line.WATCHDOG: self._watchdog})
 
     def apply_output_image(self, image: int) -> None:
-        """Output image byte the gateway wrote."""
-        for n, bit in DIG_OUT_BITS.items():
-            self._dig_out[n] = bool(image >> bit & 1)
-        heartbeat = bool(image >> HEARTBEAT_BIT & 1)
+        """Output image byte the gateway wrote (IOImageError when it is not one byte)."""
+        self._outputs = unpack_outputs(image)
+        heartbeat = self._outputs[Line.HEARTBEAT]
         if heartbeat != self._heartbeat_level:
             self._heartbeat_level = heartbeat
             self._last_toggle = self.clock.now()
@@ -118,16 +116,16 @@ class AutomationInterface:
     # -- robot side ----------------------------------------------------------------------------
     def set_robot_output(self, number: int, level: bool) -> None:
         """The robot sets its $OUT[number] (2 and 3 are wired to DIG IN 1 and 2)."""
-        dig_in = ROBOT_OUT_TO_DIG_IN.get(number)
-        if dig_in is None or self._dig_in[dig_in] == level:
+        line = ROBOT_OUT_TO_LINE.get(number)
+        if line is None or self._dig_in[line] == level:
             return
-        self._dig_in[dig_in] = level
+        self._dig_in[line] = level
         self._changed()
 
     def robot_input(self, number: int) -> bool:
         """The robot reads its $IN[number] ($IN[1] = confirmed go, low while WATCHDOG is low)."""
-        dig_out = ROBOT_IN_FROM_DIG_OUT.get(number)
-        return dig_out is not None and self._dig_out[dig_out] and self._watchdog
+        line = ROBOT_IN_FROM_LINE.get(number)
+        return line is not None and self._outputs[line] and self._watchdog
 
     @property
     def watchdog(self) -> bool:
@@ -141,7 +139,7 @@ class AutomationInterface:
 
     def dig_out(self, number: int) -> bool:
         """Level of DIG OUT `number` as last written by the gateway."""
-        return self._dig_out[number]
+        return self._outputs[DIG_OUT_LINES[number]]
 
     # -- world side ----------------------------------------------------------------------------
     def set_contact(self, touching: bool) -> None:

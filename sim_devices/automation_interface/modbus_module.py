@@ -3,6 +3,8 @@
     discrete inputs 0..4  DIG IN 1, DIG IN 2, DIG IN 3, HALT, WATCHDOG  (read-only, FC 2)
     coils 0..3            DIG OUT 1, DIG OUT 2, DIG OUT 3, HEARTBEAT    (FC 1, 5, 15)
 
+(the map is protocol/io_lines.py, shared with the gateway's Modbus backend).
+
 Built on pymodbus 3.16's SimDevice with an action callback (the old datastore classes are
 deprecated there): reads are answered from the live line state, coil writes go straight into it.
 `mute()` makes the module stop answering (requests hang, as with a module that lost power
@@ -18,11 +20,10 @@ from pymodbus.constants import ExcCodes
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
+from protocol.io_lines import DISCRETE_INPUT_BASE, INPUT_COUNT, IOImageError, write_coils
 from sim_devices.automation_interface.interface import AutomationInterface
 
 FC_READ_COILS, FC_READ_DISCRETE, FC_WRITE_COIL, FC_WRITE_COILS = 1, 2, 5, 15
-INPUT_COUNT = 5
-OUTPUT_COUNT = 4
 
 
 class ModbusIOModule:
@@ -72,18 +73,15 @@ class ModbusIOModule:
         await self._answering.wait()
         self.requests += 1
         if function_code == FC_READ_DISCRETE:
-            if address + count > INPUT_COUNT:
+            if address < DISCRETE_INPUT_BASE or address + count > DISCRETE_INPUT_BASE + INPUT_COUNT:
                 return ExcCodes.ILLEGAL_ADDRESS
             registers[0] = self.interface.input_image()
         elif function_code in (FC_WRITE_COIL, FC_WRITE_COILS) and set_values is not None:
-            if address + len(set_values) > OUTPUT_COUNT:
+            try:
+                self._coils = write_coils(self._coils, address, [bool(v) for v in set_values])
+            except IOImageError:
                 return ExcCodes.ILLEGAL_ADDRESS
-            image = self._coils
-            for i, value in enumerate(set_values):
-                bit = 1 << (address + i)
-                image = (image | bit) if value else (image & ~bit)
-            self._coils = image
-            self.interface.apply_output_image(image)
+            self.interface.apply_output_image(self._coils)
         elif function_code == FC_READ_COILS:
             registers[0] = self._coils
         return None

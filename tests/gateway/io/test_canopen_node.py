@@ -6,8 +6,8 @@ import asyncio
 import itertools
 
 from gateway.io.canopen_node import CanopenIONode
-from gateway.io.lines import Line
 from gateway.io.supervisor import AutomationInterfaceSupervisor
+from protocol.io_lines import Line
 from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.canopen_node import SimCanopenIONode

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from gateway.io.lines import Line
 from gateway.io.modbus_remote import ModbusRemoteIO
 from gateway.io.supervisor import AutomationInterfaceSupervisor
+from protocol.io_lines import Line
 from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.modbus_module import ModbusIOModule

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from gateway.io.lines import Line
 from gateway.io.plc_binding import bind_supervisor_to_handshake
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.io.virtual import VirtualDigitalIO, VirtualIOModule
@@ -11,6 +10,7 @@ from gateway.plc.events import EventLog
 from gateway.plc.handshake import Handshake
 from gateway.plc.image import RegisterImage
 from gateway.plc.register_map import CellStatus
+from protocol.io_lines import Line
 from runtime.clock import ScaledClock
 
 

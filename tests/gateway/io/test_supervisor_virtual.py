@@ -8,12 +8,11 @@ import pytest
 
 from gateway.io.base import IOTimeout
 from gateway.io.factory import IOConfig, build_digital_io
-from gateway.io.lines import INPUT_LINES, OUTPUT_LINES, Line, output_bit, pack_outputs, unpack_inputs
 from gateway.io.supervisor import SUPERVISOR_TABLE, AutomationInterfaceSupervisor
 from gateway.io.virtual import VirtualDigitalIO, VirtualIOModule
+from protocol.io_lines import Line, output_bit
 from runtime.clock import ScaledClock
 from runtime.errors import ConfigError
-from sim_devices.automation_interface import interface as sim_interface
 
 
 async def _started():
@@ -100,17 +99,6 @@ async def test_heartbeat_toggles_and_waits_time_out():
         await supervisor.stop()
         await io.stop()
 
-
-def test_image_layout_matches_the_simulated_automation_interface():
-    assert INPUT_LINES.index(Line.HALT) == sim_interface.HALT_BIT
-    assert INPUT_LINES.index(Line.WATCHDOG) == sim_interface.WATCHDOG_BIT
-    assert OUTPUT_LINES.index(Line.HEARTBEAT) == sim_interface.HEARTBEAT_BIT
-    for n in (1, 2, 3):
-        assert INPUT_LINES.index(Line(f"dig_in_{n}")) == sim_interface.DIG_IN_BITS[n]
-        assert OUTPUT_LINES.index(Line(f"dig_out_{n}")) == sim_interface.DIG_OUT_BITS[n]
-    assert pack_outputs({Line.DIG_OUT_1: True, Line.HEARTBEAT: True}) == 0b1001
-    assert unpack_inputs(0b11000) == {Line.DIG_IN_1: False, Line.DIG_IN_2: False, Line.DIG_IN_3: False,
-                                      Line.HALT: True, Line.WATCHDOG: True}
 
 
 def test_backend_factory_and_config_errors():

@@ -9,10 +9,10 @@ import json
 import pytest
 import zenoh
 
-from gateway.io.lines import Line
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.io.virtual import VirtualDigitalIO, VirtualIOModule
 from gateway.robot import KukaPose, RobotLink, RobotLinkError
+from protocol.io_lines import Line
 from runtime.clock import ScaledClock
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from tests.conftest import free_tcp_port

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from protocol.io_lines import Line, input_bit, output_bit
 from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
-from sim_devices.automation_interface.interface import HALT_BIT, HEARTBEAT_BIT, WATCHDOG_BIT
 from tests.gateway.io.waits import until
+
+HALT_BIT, WATCHDOG_BIT = input_bit(Line.HALT), input_bit(Line.WATCHDOG)
+HEARTBEAT_BIT = output_bit(Line.HEARTBEAT)
 
 
 async def test_watchdog_follows_heartbeat_and_falls_after_silence():

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from protocol.io_lines import CONFIRMED_GO, Line, pack_outputs
 from protocol.transforms import compose, from_kuka, invert, rotate
 from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
-from sim_devices.automation_interface.interface import HEARTBEAT_BIT
 from sim_devices.robot import RobotTarget, SimRobot
 from sim_devices.robot.stream import decode_target, encode_report
 from sim_devices.world import World, load_world
@@ -32,7 +32,7 @@ class Harness:
 
     def beat(self) -> None:
         self._hb = not self._hb
-        self.ai.apply_output_image((1 << HEARTBEAT_BIT if self._hb else 0) | int(self._go))
+        self.ai.apply_output_image(pack_outputs({Line.HEARTBEAT: self._hb, CONFIRMED_GO: self._go}))
 
     def go(self, level: bool) -> None:
         self._go = level
