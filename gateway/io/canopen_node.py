@@ -1,5 +1,6 @@
 """CANopen CiA 401 I/O node backend (python-can + canopen): the gateway is the NMT master.
 
+The object dictionary is protocol/cia401.py, shared with the simulated node.
 Bring-up: set the node's producer heartbeat time (SDO 0x1017), read its PDO configuration by
 SDO, NMT start, read 0x6000:01 once by SDO. Then inputs arrive by TPDO1 on change, outputs go
 out by RPDO1. The node's heartbeat is monitored: silence for `heartbeat_timeout` takes the link
@@ -16,7 +17,14 @@ import canopen
 from canopen.sdo.exceptions import SdoError
 
 from gateway.io.base import DigitalIO, IOLinkError
-from gateway.io.cia401 import PRODUCER_HEARTBEAT_TIME, READ_INPUT_8BIT, io_node_object_dictionary
+from protocol.cia401 import (
+    IMAGE_SUBINDEX,
+    NMT_OPERATIONAL,
+    PRODUCER_HEARTBEAT_TIME,
+    READ_INPUT_8BIT,
+    io_node_object_dictionary,
+    nmt_state_name,
+)
 from protocol.io_lines import pack_outputs
 from runtime.clock import Clock
 
@@ -95,10 +103,8 @@ class CanopenIONode(DigitalIO):
 
     def _on_heartbeat(self, state: int) -> None:
         self._last_heartbeat = self.clock.now()
-        self.last_nmt_state = {0: "INITIALISING", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}.get(
-            state, str(state)
-        )
-        if (not self._link_up or state != 5) and not self._bringing_up:
+        self.last_nmt_state = nmt_state_name(state)
+        if (not self._link_up or state != NMT_OPERATIONAL) and not self._bringing_up:
             asyncio.get_running_loop().create_task(self._bring_up())
 
     async def _monitor_loop(self) -> None:
@@ -138,7 +144,7 @@ class CanopenIONode(DigitalIO):
         if self._on_tpdo_thread not in node.tpdo[1].callbacks:
             node.tpdo[1].add_callback(self._on_tpdo_thread)
         node.nmt.state = "OPERATIONAL"
-        return int(node.sdo[READ_INPUT_8BIT][1].raw)
+        return int(node.sdo[READ_INPUT_8BIT][IMAGE_SUBINDEX].raw)
 
     def _on_tpdo_thread(self, pdo_map: canopen.pdo.PdoMap) -> None:
         self._publish_inputs_threadsafe(int(pdo_map[0].raw))

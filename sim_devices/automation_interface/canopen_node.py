@@ -4,7 +4,8 @@
 0x6200:01 "write output 8-bit" = output image, received by RPDO1 (or SDO). The node boots into
 PRE-OPERATIONAL (boot-up message) and produces its heartbeat on the *cell* clock at the period
 in 0x1017 (canopen's own producer runs on the wall clock, so it is replaced here).
-`stop_heartbeat()` simulates a node that dies silently.
+`stop_heartbeat()` simulates a node that dies silently. The object dictionary is
+protocol/cia401.py, the same one the gateway's backend uses.
 """
 
 from __future__ import annotations
@@ -13,61 +14,19 @@ import asyncio
 import contextlib
 
 import canopen
-from canopen.objectdictionary import (
-    UNSIGNED8,
-    UNSIGNED16,
-    UNSIGNED32,
-    ObjectDictionary,
-    ODArray,
-    ODRecord,
-    ODVariable,
-)
+from canopen.objectdictionary import ODVariable
 
+from protocol.cia401 import (
+    IMAGE_SUBINDEX,
+    NMT_OPERATIONAL,
+    READ_INPUT_8BIT,
+    WRITE_OUTPUT_8BIT,
+    decode_image,
+    heartbeat_cob_id,
+    io_node_object_dictionary,
+)
 from runtime.clock import Clock
 from sim_devices.automation_interface.interface import AutomationInterface
-
-NMT_OPERATIONAL = 5
-READ_INPUT_8BIT, WRITE_OUTPUT_8BIT = 0x6000, 0x6200
-
-
-def _var(name: str, index: int, subindex: int, data_type: int, default: int, access: str = "rw") -> ODVariable:
-    var = ODVariable(name, index, subindex)
-    var.data_type, var.default, var.access_type = data_type, default, access
-    var.pdo_mappable = index >= 0x6000
-    return var
-
-
-def _record(name: str, index: int, members: list[tuple[str, int, int, int, str]]) -> ODRecord:
-    record = ODRecord(name, index)
-    for member in members:
-        record.add_member(_var(member[0], index, *member[1:]))
-    return record
-
-
-def cia401_device_dictionary(node_id: int, heartbeat_ms: int = 100) -> ObjectDictionary:
-    """Object dictionary of the simulated one-byte-in, one-byte-out CiA 401 node."""
-    od = ObjectDictionary()
-    od.node_id = node_id
-    od.add_object(_var("Device type", 0x1000, 0, UNSIGNED32, 0x000F0191, "ro"))
-    od.add_object(_var("Producer heartbeat time", 0x1017, 0, UNSIGNED16, heartbeat_ms))
-    od.add_object(_record("RPDO1 communication", 0x1400, [
-        ("Highest sub-index", 0, UNSIGNED8, 2, "ro"), ("COB-ID", 1, UNSIGNED32, 0x200 + node_id, "rw"),
-        ("Transmission type", 2, UNSIGNED8, 255, "rw")]))
-    od.add_object(_record("RPDO1 mapping", 0x1600, [
-        ("Number of entries", 0, UNSIGNED8, 1, "rw"), ("Mapping entry 1", 1, UNSIGNED32, 0x62000108, "rw")]))
-    od.add_object(_record("TPDO1 communication", 0x1800, [
-        ("Highest sub-index", 0, UNSIGNED8, 5, "ro"), ("COB-ID", 1, UNSIGNED32, 0x180 + node_id, "rw"),
-        ("Transmission type", 2, UNSIGNED8, 255, "rw"), ("Inhibit time", 3, UNSIGNED16, 0, "rw"),
-        ("Event timer", 5, UNSIGNED16, 0, "rw")]))
-    od.add_object(_record("TPDO1 mapping", 0x1A00, [
-        ("Number of entries", 0, UNSIGNED8, 1, "rw"), ("Mapping entry 1", 1, UNSIGNED32, 0x60000108, "rw")]))
-    for index, name, access in ((READ_INPUT_8BIT, "Read input 8-bit", "ro"),
-                                (WRITE_OUTPUT_8BIT, "Write output 8-bit", "rw")):
-        array = ODArray(name, index)
-        array.add_member(_var("Number of entries", index, 0, UNSIGNED8, 1, "ro"))
-        array.add_member(_var(f"{name} 1h-8h", index, 1, UNSIGNED8, 0, access))
-        od.add_object(array)
-    return od
 
 
 class SimCanopenIONode:
@@ -81,7 +40,7 @@ class SimCanopenIONode:
         self.node_id = node_id
         self.channel, self.bus_interface = channel, bus_interface
         self.network = canopen.Network()
-        self.node = canopen.LocalNode(node_id, cia401_device_dictionary(node_id))
+        self.node = canopen.LocalNode(node_id, io_node_object_dictionary(node_id))
         self.node.nmt.start_heartbeat = self._start_heartbeat  # type: ignore[method-assign]
         self.node.nmt.stop_heartbeat = lambda: None  # type: ignore[method-assign]
         self._heartbeat_period: float = 0.0
@@ -144,19 +103,19 @@ class SimCanopenIONode:
     async def _heartbeat_loop(self) -> None:
         while True:
             if not self.heartbeat_stopped:
-                self.network.send_message(0x700 + self.node_id, [self.node.nmt._state])
+                self.network.send_message(heartbeat_cob_id(self.node_id), [self.node.nmt._state])
                 self.heartbeats_sent += 1
             await self.clock.sleep(self._heartbeat_period)
 
     # -- process data ----------------------------------------------------------------------------
     def _on_sdo_read(self, index: int, subindex: int, od: ODVariable) -> int | None:
-        if index == READ_INPUT_8BIT and subindex == 1:
+        if index == READ_INPUT_8BIT and subindex == IMAGE_SUBINDEX:
             return self.interface.input_image()
         return None
 
     def _on_sdo_write(self, index: int, subindex: int, od: ODVariable, data: bytes) -> None:
-        if index == WRITE_OUTPUT_8BIT and subindex == 1:
-            self._apply_outputs(data[0])
+        if index == WRITE_OUTPUT_8BIT and subindex == IMAGE_SUBINDEX:
+            self._apply_outputs(decode_image(data))
 
     def _on_rpdo(self, pdo_map: canopen.pdo.PdoMap) -> None:
         if self.node.nmt._state == NMT_OPERATIONAL:

@@ -50,6 +50,8 @@ async def test_nmt_start_sdo_pdo_and_heartbeat():
         ai.set_robot_output(3, True)
         image = await asyncio.to_thread(lambda: io.node.sdo[0x6000][1].raw)
         assert image == ai.input_image() and image & 0b10
+        # the node's device type: CiA 401 with digital inputs and outputs, no analog I/O
+        assert await asyncio.to_thread(lambda: io.node.sdo[0x1000].raw) == 0x00030191
         ai.set_robot_output(3, False)
         # TPDO on change: robot program active -> DIG IN 1
         ai.set_robot_output(2, True)
@@ -85,16 +87,3 @@ async def test_node_that_stops_its_heartbeat_is_lost_then_recovered():
         assert await supervisor.reset()
     finally:
         await _teardown(ai, device, io, supervisor)
-
-
-def test_gateway_and_device_object_dictionaries_agree():
-    from gateway.io.cia401 import io_node_object_dictionary
-    from sim_devices.automation_interface.canopen_node import cia401_device_dictionary
-
-    gateway_od, device_od = io_node_object_dictionary(NODE_ID), cia401_device_dictionary(NODE_ID)
-    for index in (0x1017, 0x1400, 0x1600, 0x1800, 0x1A00, 0x6000, 0x6200):
-        g, d = gateway_od[index], device_od[index]
-        g_vars = [g] if not hasattr(g, "subindices") else list(g.subindices.values())
-        d_vars = [d] if not hasattr(d, "subindices") else list(d.subindices.values())
-        assert [(v.subindex, v.data_type, v.default) for v in g_vars] == [
-            (v.subindex, v.data_type, v.default) for v in d_vars], hex(index)
