@@ -9,6 +9,7 @@ import zenoh
 from gateway.io.factory import IOConfig, build_digital_io
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.robot.link import RobotLink
+from protocol.robot_messages import DEFAULT_PREFIX
 from runtime.clock import Clock
 
 
@@ -34,7 +35,8 @@ class RobotSide:
 
 
 def build_robot_side(
-    io_config: IOConfig, clock: Clock, session: zenoh.Session, prefix: str = "cell/robot", device: object | None = None
+    io_config: IOConfig, clock: Clock, session: zenoh.Session, prefix: str = DEFAULT_PREFIX,
+    device: object | None = None,
 ) -> RobotSide:
     """DigitalIO + AutomationInterfaceSupervisor + RobotLink for a config (not started)."""
     io = build_digital_io(io_config, clock, device)

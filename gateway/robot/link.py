@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import itertools
 from dataclasses import dataclass
 
 import zenoh
@@ -26,8 +25,18 @@ from transitions.extensions.asyncio import AsyncMachine
 from gateway.io.base import DigitalIO, IOLinkError, IOTimeout
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.robot.pose import KukaPose
-from gateway.robot.wire import RobotReport, RobotWireError, decode_report, encode_target
 from protocol.io_lines import CONFIRMED_GO, POSITION_REACHED, PROGRAM_ACTIVE, Line
+from protocol.robot_messages import (
+    DEFAULT_PREFIX,
+    RobotMessageError,
+    RobotReport,
+    RobotTarget,
+    decode_report,
+    encode_target,
+    sequence_numbers,
+    state_key,
+    target_key,
+)
 from runtime.clock import Clock
 from runtime.errors import GatewayError
 from runtime.statetable import StateTable, Transition
@@ -92,14 +101,14 @@ class RobotLink:
 
     def __init__(
         self, io: DigitalIO, supervisor: AutomationInterfaceSupervisor, session: zenoh.Session,
-        clock: Clock, prefix: str = "cell/robot",
+        clock: Clock, prefix: str = DEFAULT_PREFIX,
     ) -> None:
         self.io = io
         self.supervisor = supervisor
         self.session = session
         self.clock = clock
         self.prefix = prefix
-        self._seq = itertools.count(1)
+        self._seq = sequence_numbers()
         self._reports: dict[int, asyncio.Future[RobotReport]] = {}
         self._loop: asyncio.AbstractEventLoop | None = None
         self._subscriber: zenoh.Subscriber | None = None
@@ -116,9 +125,9 @@ class RobotLink:
         """Declare the stream's publisher and subscriber, watch the supervisor."""
         self._loop = asyncio.get_running_loop()
         self._publisher = self.session.declare_publisher(
-            f"{self.prefix}/target", congestion_control=zenoh.CongestionControl.BLOCK
+            target_key(self.prefix), congestion_control=zenoh.CongestionControl.BLOCK
         )
-        self._subscriber = self.session.declare_subscriber(f"{self.prefix}/state", self._on_sample)
+        self._subscriber = self.session.declare_subscriber(state_key(self.prefix), self._on_sample)
         self._remove_fault_observer = self.supervisor.on_fault(self._on_fault)
 
     async def wait_stream_ready(self, timeout: float = 5.0) -> None:
@@ -150,7 +159,7 @@ class RobotLink:
     def _on_report_bytes(self, payload: bytes) -> None:
         try:
             report = decode_report(payload)
-        except RobotWireError:
+        except RobotMessageError:
             self.malformed_reports += 1
             return
         future = self._reports.get(report.seq)
@@ -191,7 +200,8 @@ class RobotLink:
             report_future: asyncio.Future[RobotReport] = asyncio.get_running_loop().create_future()
             self._reports[seq] = report_future
             assert self._publisher is not None, "RobotLink.start() was not called"
-            self._publisher.put(encode_target(seq, pose, approach, probing, via))
+            self._publisher.put(encode_target(RobotTarget(seq, pose.as_tuple(), approach, probing,
+                                                          tuple(v.as_tuple() for v in via))))
             await self.io.write(CONFIRMED_GO, True)
             await self.go_given()
             budget = timeout if timeout is not None else self.move_timeout
@@ -231,9 +241,9 @@ class RobotLink:
         halts = [e for e in self.supervisor.halt_events if e.falling and e.cell_time >= t_start]
         touched = report.status == "touched"
         return MoveResult(seq, report.status, True, touched, report.touch_cell_time if touched else None,
-                          report.pose_act_mes, report.cell_time,
+                          KukaPose(*report.pose_act_mes), report.cell_time,
                           halts[0].cell_time if (touched and halts) else None,
-                          report.pose_at_touch if touched else None)
+                          KukaPose(*report.pose_at_touch) if (touched and report.pose_at_touch is not None) else None)
 
     #: No handshake wait times out in less than this much wall time (s): in scaled time a 2 s cell
     #: timeout is 40 ms of wall time at 50x, shorter than a scheduling stall of a loaded host.

@@ -1,5 +1,6 @@
 """Simulated KUKA KR 8 R1620 running the handshake-and-probe program of plc_programs/kuka."""
 
-from sim_devices.robot.robot import MoveReport, RobotTarget, SimRobot
+from protocol.robot_messages import RobotReport, RobotTarget
+from sim_devices.robot.robot import SimRobot
 
-__all__ = ["MoveReport", "RobotTarget", "SimRobot"]
+__all__ = ["RobotReport", "RobotTarget", "SimRobot"]

@@ -24,44 +24,19 @@ import asyncio
 import contextlib
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
+from protocol.robot_messages import RobotReport, RobotTarget
 from protocol.transforms import compose, from_kuka, invert, to_kuka
 from runtime.clock import Clock
 from sim_devices.automation_interface.interface import AutomationInterface
 from sim_devices.world.world import World
 
 Transform = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class RobotTarget:
-    """A streamed target: TCP (= probe tip) pose in the robot base frame, approach, probing."""
-
-    seq: int
-    pose: tuple[float, float, float, float, float, float]  #: KUKA X, Y, Z, A, B, C of T_robot_tip
-    approach: tuple[float, float, float] | None = None  #: direction of the probing move (robot frame)
-    probing: bool = False
-    #: Poses passed on the way without a stop or a handshake (KRL: LIN ... C_DIS approximation).
-    via: tuple[tuple[float, float, float, float, float, float], ...] = ()
-
-
-@dataclass(frozen=True)
-class MoveReport:
-    """What the robot reports after a move (published before $OUT[3] rises)."""
-
-    seq: int
-    status: str  #: "reached", "touched", "probe_timeout", "collision", "aborted", "rejected"
-    pose_act_mes: tuple[float, float, float, float, float, float]
-    cell_time: float
-    touch_cell_time: float | None = None
-    message: str = ""
-    #: TCP pose latched at the HALT edge (fast measurement input), None without a touch.
-    pose_at_touch: tuple[float, float, float, float, float, float] | None = None
 
 
 class SimRobot:
@@ -95,8 +70,8 @@ class SimRobot:
         self._jitter = np.eye(4)
         self._targets: asyncio.Queue[RobotTarget] = asyncio.Queue()
         self._task: asyncio.Task[None] | None = None
-        self._report_listeners: list[Callable[[MoveReport], None]] = []
-        self.reports: list[MoveReport] = []
+        self._report_listeners: list[Callable[[RobotReport], None]] = []
+        self.reports: list[RobotReport] = []
         self.stopped_reason = ""
         #: Fault injection: HALT is ignored by the probing move (a probe that never touches).
         self.ignore_halt = False
@@ -122,8 +97,8 @@ class SimRobot:
         """A target arrived on the stream (call on the robot's event loop)."""
         self._targets.put_nowait(target)
 
-    def add_report_listener(self, listener: Callable[[MoveReport], None]) -> None:
-        """Call `listener(MoveReport)` after every move."""
+    def add_report_listener(self, listener: Callable[[RobotReport], None]) -> None:
+        """Call `listener(RobotReport)` after every move."""
         self._report_listeners.append(listener)
 
     # -- poses ---------------------------------------------------------------------------------
@@ -170,8 +145,8 @@ class SimRobot:
         while not condition():
             await self.clock.sleep(self.input_poll_period)
 
-    def _report(self, target: RobotTarget, status: str, touch: float | None = None, message: str = "") -> MoveReport:
-        return MoveReport(target.seq, status, self.pose_act_mes(), self.clock.now(), touch, message)
+    def _report(self, target: RobotTarget, status: str, touch: float | None = None, message: str = "") -> RobotReport:
+        return RobotReport(target.seq, status, self.pose_act_mes(), self.clock.now(), touch, message)
 
     def _go_lost(self) -> str:
         if not self.ai.watchdog:
@@ -180,7 +155,7 @@ class SimRobot:
             return "confirmed go dropped"
         return ""
 
-    async def _execute(self, target: RobotTarget) -> MoveReport:
+    async def _execute(self, target: RobotTarget) -> RobotReport:
         T_goal = from_kuka(*target.pose)
         T_vias = [from_kuka(*v) for v in target.via]
         if not all(self.reachable(T) for T in (*T_vias, T_goal)):

@@ -1,48 +1,29 @@
 """The simulated robot's end of the pose stream over Zenoh (EthernetKRL in a real cell).
 
-    <prefix>/target  gateway -> robot  {"seq", "pose": [x,y,z,a,b,c], "approach": [dx,dy,dz] | null, "probing"}
-    <prefix>/state   robot -> gateway  {"seq", "status", "pose_act_mes": [x,y,z,a,b,c], "cell_time",
-                                        "touch_cell_time": float | null, "message",
-                                        "pose_at_touch": [x,y,z,a,b,c] | null}
-
-JSON, one sample per message, published with CongestionControl.BLOCK (a report must not drop).
-The gateway's codec is gateway/robot/wire.py; tests check the two agree.
+Subscribes to `<prefix>/target`, publishes its move reports on `<prefix>/state` with
+CongestionControl.BLOCK (a report must not drop). The messages and their codec are
+protocol/robot_messages.py, the same module the gateway's robot link uses.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import logging
-from dataclasses import asdict
 
 import zenoh
 
-from sim_devices.robot.robot import MoveReport, RobotTarget, SimRobot
+from protocol.robot_messages import (
+    DEFAULT_PREFIX,
+    RobotMessageError,
+    RobotReport,
+    decode_target,
+    encode_report,
+    state_key,
+    target_key,
+)
+from sim_devices.robot.robot import SimRobot
 
 log = logging.getLogger(__name__)
-DEFAULT_PREFIX = "cell/robot"
-
-
-def decode_target(payload: bytes) -> RobotTarget:
-    """A target message -> RobotTarget (ValueError when malformed)."""
-    doc = json.loads(payload)
-    pose = tuple(float(v) for v in doc["pose"])
-    if len(pose) != 6:
-        raise ValueError("pose needs 6 numbers")
-    approach = doc.get("approach")
-    approach_t = None if approach is None else tuple(float(v) for v in approach)
-    if approach_t is not None and len(approach_t) != 3:
-        raise ValueError("approach needs 3 numbers")
-    via = tuple(tuple(float(v) for v in p) for p in doc.get("via") or ())
-    if any(len(p) != 6 for p in via):
-        raise ValueError("every via pose needs 6 numbers")
-    return RobotTarget(int(doc["seq"]), pose, approach_t, bool(doc.get("probing", False)), via)  # type: ignore[arg-type]
-
-
-def encode_report(report: MoveReport) -> bytes:
-    """MoveReport -> state message bytes."""
-    return json.dumps(asdict(report)).encode()
 
 
 class RobotStreamServer:
@@ -61,9 +42,9 @@ class RobotStreamServer:
         """Declare the subscriber and the publisher."""
         self._loop = asyncio.get_running_loop()
         self._publisher = self.session.declare_publisher(
-            f"{self.prefix}/state", congestion_control=zenoh.CongestionControl.BLOCK
+            state_key(self.prefix), congestion_control=zenoh.CongestionControl.BLOCK
         )
-        self._subscriber = self.session.declare_subscriber(f"{self.prefix}/target", self._on_sample)
+        self._subscriber = self.session.declare_subscriber(target_key(self.prefix), self._on_sample)
         self.robot.add_report_listener(self._publish)
 
     async def stop(self) -> None:
@@ -78,13 +59,13 @@ class RobotStreamServer:
     def _on_sample(self, sample: zenoh.Sample) -> None:  # zenoh thread
         try:
             target = decode_target(sample.payload.to_bytes())
-        except (ValueError, KeyError, TypeError) as exc:
+        except RobotMessageError as exc:
             self.rejected_messages += 1
             log.warning("robot stream: malformed target ignored: %s", exc)
             return
         if self._loop is not None and not self._loop.is_closed():
             self._loop.call_soon_threadsafe(self.robot.submit, target)
 
-    def _publish(self, report: MoveReport) -> None:
+    def _publish(self, report: RobotReport) -> None:
         if self._publisher is not None:
             self._publisher.put(encode_report(report))

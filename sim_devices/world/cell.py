@@ -12,11 +12,12 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+from protocol.robot_messages import DEFAULT_PREFIX
 from runtime.clock import Clock
 from runtime.zenoh_session import ZenohEndpoints, open_session
 from sim_devices.automation_interface.interface import AutomationInterface
 from sim_devices.robot.robot import SimRobot
-from sim_devices.robot.stream import DEFAULT_PREFIX, RobotStreamServer
+from sim_devices.robot.stream import RobotStreamServer
 from sim_devices.world.config import WorldConfig, load_world
 from sim_devices.world.world import World
 

@@ -13,7 +13,6 @@ from protocol.transforms import compose, from_kuka, invert, rotate
 from runtime.clock import ScaledClock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.robot import RobotTarget, SimRobot
-from sim_devices.robot.stream import decode_target, encode_report
 from sim_devices.world import World, load_world
 from tests.gateway.io.waits import until
 
@@ -128,19 +127,6 @@ async def test_go_dropped_mid_move_stops_at_once():
         assert not h.ai.input_image() & 0b10  # no position reached for an aborted move
     finally:
         await _close(h)
-
-
-def test_stream_codecs_agree_with_the_gateway():
-    from gateway.robot.pose import KukaPose
-    from gateway.robot.wire import decode_report, encode_target
-    from sim_devices.robot.robot import MoveReport
-
-    target = decode_target(encode_target(5, KukaPose(1, 2, 3, 4, 5, 6), (0.0, 0.0, -1.0), True))
-    assert target == RobotTarget(5, (1, 2, 3, 4, 5, 6), (0.0, 0.0, -1.0), True)
-    report = decode_report(encode_report(MoveReport(5, "touched", (1, 2, 3, 4, 5, 6), 9.5, 9.4, "")))
-    assert report.seq == 5 and report.pose_act_mes == KukaPose(1, 2, 3, 4, 5, 6) and report.touch_cell_time == 9.4
-    with pytest.raises(ValueError):
-        decode_target(b'{"seq": 1, "pose": [1, 2]}')
 
 
 async def test_next_move_lifts_off_after_a_touch_but_a_new_contact_is_a_collision():
