@@ -15,7 +15,7 @@ from runtime.clock import ScaledClock
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
 from tests.gateway.tracker.conftest import robust_config
-from tests.runtime.transport.zenoh_helpers import session_pair
+from tests.gateway.transport.zenoh_helpers import session_pair
 
 T_TRACKER_TMAC = make_transform(kuka_abc_to_matrix(45.0, 5.0, -170.0), [1200.0, 2500.0, -300.0])
 
