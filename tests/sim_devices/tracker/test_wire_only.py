@@ -2,28 +2,17 @@
 
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 import sim_devices.tracker
+from tests.imports import imported_modules
 
 #: Shared infrastructure that counts as the wire (or as the clock/state-table plumbing).
 ALLOWED = ("runtime.clock", "runtime.statetable", "runtime.transport", "runtime.zenoh_session", "runtime.errors")
 
 
-def gateway_imports(path: Path) -> set[str]:
-    names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "gateway":
-            names.add(node.module)
-        elif isinstance(node, ast.Import):
-            names.update(a.name for a in node.names if a.name.split(".")[0] == "gateway")
-    return names
-
-
 def test_only_shared_infrastructure_is_imported():
-    folder = Path(sim_devices.tracker.__file__).parent
-    used = {name for path in folder.glob("*.py") for name in gateway_imports(path)}
+    used = imported_modules(Path(sim_devices.tracker.__file__).parent, ("gateway", "runtime"))
     assert used, "the simulator uses at least the clock and the transport"
     forbidden = {name for name in used if not name.startswith(ALLOWED)}
     assert forbidden == set(), f"sim_devices.tracker imports gateway internals: {sorted(forbidden)}"
