@@ -59,14 +59,15 @@ from gateway.robot.port import RobotLinkPort
 from gateway.robot.pose import KukaPose
 from gateway.storage import Store
 from gateway.tracker import TrackerClient, TrackerLinkConfig
-from gateway.tracker.client import master_transport, stationary_mode
+from gateway.tracker.client import master_transport
 from protocol.io_lines import CONFIRMED_GO, Line
+from protocol.stationary import stationary_mode
 from protocol.transforms import from_kuka, rotate, to_kuka
 from runtime.clock import RealClock
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from sim_devices.robot.robot import SimRobot
 from sim_devices.tracker import SimTracker
-from sim_devices.tracker.jobs import STATIONARY_MODES, JobTiming
+from sim_devices.tracker.jobs import JobTiming
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
 from sim_devices.world.cell import build_sim_cell
 from sim_devices.world.config import load_world
@@ -201,7 +202,7 @@ def _lin_s(a: tuple[float, ...], b: tuple[float, ...], linear_speed: float) -> f
 def device_times(start: tuple[float, ...], steps: list[PointStep], results: list, mode: str,
                  linear_speed: float) -> list[dict[str, float]]:
     """Per point: the real cell's motion, probing and measurement time over this run's path."""
-    measure_s = 1.0 / REAL_TRACKER_RATE_HZ if mode == "touch" else STATIONARY_MODES[stationary_mode(mode)][1]
+    measure_s = 1.0 / REAL_TRACKER_RATE_HZ if mode == "touch" else stationary_mode(mode).duration_s
     per_point, here, moves = [], start, iter(results)
     for step in steps:
         motion = 0.0

@@ -22,6 +22,7 @@ from gateway.io.factory import IOConfig
 from gateway.robot.factory import build_robot_side
 from gateway.robot.link import RobotLinkError
 from gateway.robot.pose import KukaPose
+from protocol.stationary import MODE_NAMES, MODES_TEXT
 from protocol.transforms import apply, invert, rotate
 from runtime.clock import make_clock
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
@@ -49,8 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        help="I/O backend between gateway and simulated Automation Interface")
     probe.add_argument("--time-scale", type=float, default=5.0, help="cell time runs this much faster")
     probe.add_argument("--seed", type=int, default=0, help="seed of the simulated noise")
-    probe.add_argument("--tracker-mode", choices=("fast", "standard", "precise"), default="standard",
-                       help="stationary measurement of the simulated tracker (0.5 / 2 / 5 s)")
+    probe.add_argument("--tracker-mode", choices=MODE_NAMES, default="standard",
+                       help=f"stationary measurement of the simulated tracker ({MODES_TEXT})")
     probe.add_argument("--no-tracker", action="store_true",
                        help="skip the simulated tracker: world T-Mac pose + AT960-like noise instead")
     probe.set_defaults(func=_probe)

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from gateway.cli.common import print_json
+from protocol.stationary import MODE_NAMES, MODES_TEXT
 from runtime.errors import ConfigError
 
 #: Endpoint the simulated tracker listens on and one-shot masters connect to by default.
@@ -71,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="cell seconds to wait for the tracker to be ready (default from config: 5)")
     sub = tracker.add_subparsers(dest="tracker_command", required=True, metavar="ACTION")
     st = sub.add_parser("stationary", parents=[common], help="stationary measurement; prints the measurement")
-    st.add_argument("--mode", choices=["fast", "standard", "precise"], default="standard")
+    st.add_argument("--mode", choices=MODE_NAMES, default="standard", help=MODES_TEXT)
     go = sub.add_parser("go-to", parents=[common], help="laser go-to position")
     go.add_argument("--hz", type=float, required=True, metavar="RAD", help="horizontal angle (rad)")
     go.add_argument("--v", type=float, required=True, metavar="RAD", help="vertical angle (rad)")

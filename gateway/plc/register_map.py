@@ -30,6 +30,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from protocol.registers import WordOrder
+from protocol.stationary import MODES_TEXT, STATIONARY_MODES
 
 #: Word order used when no configuration says otherwise.
 DEFAULT_WORD_ORDER = WordOrder.ABCD
@@ -135,8 +136,8 @@ REGISTER_MAP: tuple[RegisterEntry, ...] = (
     _R("GoToDistance", H, 14, "f32", "rw", "m", "Action 1: approximate distance.", minimum=0.0, maximum=160.0),
     _R("GoToFindTarget", H, 16, "u16", "rw", "", "Action 1: 1 = search the nearest target, 0 = no search.",
        minimum=0, maximum=1),
-    _R("StationaryMode", H, 17, "u16", "rw", "", "Action 2: 0 standard (2 s), 1 fast (0.5 s), 2 precise (5 s).",
-       minimum=0, maximum=2),
+    _R("StationaryMode", H, 17, "u16", "rw", "", f"Action 2: {MODES_TEXT}.",
+       minimum=min(m.number for m in STATIONARY_MODES), maximum=max(m.number for m in STATIONARY_MODES)),
     _R("TargetId", H, 18, "u16", "rw", "", "Action 3: target ID defined on the tracker."),
     _R("PlanNumber", H, 19, "u16", "rw", "", "Action 11: inspection plan number. " + FILLED_LATER,
        minimum=1, maximum=9999),

@@ -1,12 +1,11 @@
 """Gateway side of the laser-tracker link: cyclic consumer, command master, client API."""
 
-from gateway.tracker.client import STATIONARY_MODES, TrackerClient, master_transport, open_tracker_client
+from gateway.tracker.client import TrackerClient, master_transport, open_tracker_client
 from gateway.tracker.config import TrackerLinkConfig
 from gateway.tracker.errors import FailureReason, TrackerCommandError
 from gateway.tracker.measurement import TimedMeasurement
 
 __all__ = [
-    "STATIONARY_MODES",
     "FailureReason",
     "TimedMeasurement",
     "TrackerClient",

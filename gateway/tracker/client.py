@@ -22,26 +22,19 @@ from gateway.tracker.errors import FailureReason, TrackerCommandError
 from gateway.tracker.master import CommandMaster
 from gateway.tracker.measurement import TimedMeasurement
 from protocol.profile import DEFAULT_PROFILE, TrackerProfile, load_profile
+from protocol.stationary import StationaryModeError, stationary_mode
 from runtime.clock import Clock
 from runtime.transport.base import FrameTransport
 from runtime.transport.zenoh_link import ZenohFrameTransport
 
-#: Stationary-measurement mode names -> Argument1 (source 3.2.2).
-STATIONARY_MODES: dict[str, int] = {"standard": 0, "fast": 1, "precise": 2}
 
-
-def stationary_mode(mode: str | int) -> int:
-    """Argument1 of a stationary measurement from a mode name or number."""
-    if isinstance(mode, str):
-        try:
-            return STATIONARY_MODES[mode.lower()]
-        except KeyError:
-            raise TrackerCommandError("STATIONARY_MEASUREMENT", FailureReason.INVALID_ARGUMENT, "idle",
-                                      detail=f"mode {mode!r}; use {', '.join(STATIONARY_MODES)}") from None
-    if isinstance(mode, bool) or int(mode) not in STATIONARY_MODES.values():
+def stationary_argument(mode: str | int) -> int:
+    """Argument1 of a stationary measurement from a mode name or number (protocol/stationary.py)."""
+    try:
+        return stationary_mode(mode).number
+    except StationaryModeError as exc:
         raise TrackerCommandError("STATIONARY_MEASUREMENT", FailureReason.INVALID_ARGUMENT, "idle",
-                                  detail=f"mode {mode!r}; use 0 standard, 1 fast, 2 precise")
-    return int(mode)
+                                  detail=str(exc)) from None
 
 
 class TrackerClient:
@@ -136,8 +129,8 @@ class TrackerClient:
         await self.master.execute("GO_TO_POSITION", (hz_rad, v_rad, distance_m, 1 if find_target else 0))
 
     async def stationary(self, mode: str | int = "standard") -> TimedMeasurement:
-        """Stationary measurement (fast 0.5 s, standard 2 s, precise 5 s); the result the slave holds."""
-        result = await self.master.execute("STATIONARY_MEASUREMENT", (stationary_mode(mode),))
+        """Stationary measurement (protocol.stationary: fast 0.5 s, standard 2 s, precise 5 s); the held result."""
+        result = await self.master.execute("STATIONARY_MEASUREMENT", (stationary_argument(mode),))
         assert result is not None
         return result
 

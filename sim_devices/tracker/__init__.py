@@ -4,14 +4,13 @@ Meets the gateway only on the wire: a `runtime.transport.FrameTransport` (virtua
 """
 
 from sim_devices.tracker.faults import TrackerFaults
-from sim_devices.tracker.jobs import STATIONARY_MODES, JobTiming
+from sim_devices.tracker.jobs import JobTiming
 from sim_devices.tracker.noise import NoiseModel
 from sim_devices.tracker.slave import SIM_TRACKER_TABLE, SimTracker
 from sim_devices.tracker.targets import FixedTarget, TargetSource
 
 __all__ = [
     "SIM_TRACKER_TABLE",
-    "STATIONARY_MODES",
     "FixedTarget",
     "JobTiming",
     "NoiseModel",

@@ -1,6 +1,6 @@
 """Semantics of the simulated tracker's commands: argument checks, durations, beam geometry.
 
-Durations come from the source (3.2.2): stationary fast 0.5 s, standard 2 s, precise 5 s. A
+Stationary durations are the mode table of protocol/stationary.py (source 3.2.2). A
 go-to slews both axes at `slew_speed_rad_s` (AT960: 180 deg/s) and then settles; with "find
 target" the tracker searches a cone of `search_half_angle_rad` around the commanded direction.
 """
@@ -15,9 +15,6 @@ from numpy.typing import NDArray
 
 from protocol.profile import TrackerProfile
 from protocol.spherical import AngleConvention, cartesian_to_spherical, spherical_to_cartesian
-
-#: Stationary-measurement mode (Argument1) -> (name, duration s), source 3.2.2.
-STATIONARY_MODES: dict[int, tuple[str, float]] = {0: ("standard", 2.0), 1: ("fast", 0.5), 2: ("precise", 5.0)}
 
 
 @dataclass(frozen=True)

@@ -26,9 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from protocol.rotation import rot_x, rot_y, rot_z
+from protocol.stationary import STANDARD
 
 #: Averaging time of the standard stationary mode, the reference of the MPE (s).
-STANDARD_AVERAGING_S = 2.0
+STANDARD_AVERAGING_S = STANDARD.duration_s
 
 
 @dataclass

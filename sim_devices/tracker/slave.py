@@ -27,13 +27,14 @@ from transitions import Machine
 from protocol.errors import ProtocolError
 from protocol.profile import DEFAULT_PROFILE, TrackerProfile
 from protocol.rotation import matrix_to_quaternion
+from protocol.stationary import StationaryModeError, stationary_mode
 from protocol.tracker_frames import CommandResponse, InputFrame, OutputFrame
 from runtime.clock import Clock
 from runtime.statetable import StateTable, Transition
 from runtime.transport.base import FrameTransport
 from sim_devices.tracker import jobs
 from sim_devices.tracker.faults import TrackerFaults
-from sim_devices.tracker.jobs import STATIONARY_MODES, JobFailed, JobTiming
+from sim_devices.tracker.jobs import JobFailed, JobTiming
 from sim_devices.tracker.noise import NoiseModel
 from sim_devices.tracker.targets import TargetSource
 
@@ -391,12 +392,13 @@ class SimTracker:
             self._locked = False  # the beam leaves the target while slewing
             job.ends_at = now + jobs.slew_time(t, *self._beam, hz, v)
         elif job.name == "STATIONARY_MEASUREMENT":
-            mode = int(job.args["mode"])
-            if mode not in STATIONARY_MODES:
-                raise JobFailed(invalid)
+            try:
+                mode = stationary_mode(int(job.args["mode"]))
+            except StationaryModeError:
+                raise JobFailed(invalid) from None
             if self._visible_pose(now) is None:
                 raise JobFailed(jobs.error_code(self.profile, self.no_target_error))
-            job.averaging_s = STATIONARY_MODES[mode][1]
+            job.averaging_s = mode.duration_s
             job.ends_at = now + job.averaging_s * t.stationary_time_scale
             job.position_sum = np.zeros(3)
         elif job.name == "SET_TARGET":
