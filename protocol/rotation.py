@@ -1,7 +1,9 @@
 """Rotations: quaternions (scalar first) and KUKA A, B, C angles <-> rotation matrices (SPEC 5).
 
-The quaternion -> matrix route is the direct formula on the normalized quaternion; the source's
-route through axis-angle divides by sin(theta/2), which is 0 at zero rotation.
+The quaternion -> matrix route is the direct formula on the normalized quaternion
+(`unit_quaternion_rows`, the one copy of it: the single-frame, the batch and the tracker-frame
+paths all use it); the source's route through axis-angle divides by sin(theta/2), which is 0 at
+zero rotation.
 
 KUKA angles: R = Rz(A) @ Ry(B) @ Rx(C), degrees. Away from B = +-90 deg every matrix has two
 angle triples, (A, B, C) and (A + 180, 180 - B, C + 180); at the poles only A - C (B = +90) or
@@ -11,6 +13,7 @@ A + C (B = -90) is defined, and we report C = 0.
 from __future__ import annotations
 
 import math
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -23,6 +26,8 @@ QUATERNION_NORM_TOLERANCE = 1e-6
 GIMBAL_LOCK_EPSILON = 1e-9
 
 Matrix3 = NDArray[np.float64]
+#: A quaternion component: one float, or an array of them (one per quaternion of a batch).
+Component = TypeVar("Component", float, NDArray[np.float64])
 
 
 def quaternion_norm_ok(q: ArrayLike, tolerance: float = QUATERNION_NORM_TOLERANCE) -> bool:
@@ -46,12 +51,20 @@ def quaternion_to_matrix(
     if abs(norm - 1.0) > tolerance:
         raise InvalidQuaternionError(f"quaternion norm {norm:.9g} differs from 1 by more than {tolerance:g}")
     w, x, y, z = (float(c) for c in qa / norm)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
+    return np.array(unit_quaternion_rows(w, x, y, z))
+
+
+def unit_quaternion_rows(
+    w: Component, x: Component, y: Component, z: Component
+) -> tuple[tuple[Component, Component, Component], ...]:
+    """The rows of the rotation matrix of a unit quaternion (w, x, y, z): the direct formula.
+
+    Works on floats (one quaternion) and on arrays (a batch); the caller normalizes.
+    """
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
     )
 
 
@@ -63,17 +76,10 @@ def quaternions_to_matrices(q: ArrayLike) -> NDArray[np.float64]:
     qa = np.asarray(q, dtype=np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
         qn = qa / np.linalg.norm(qa, axis=-1, keepdims=True)
-    w, x, y, z = qn[..., 0], qn[..., 1], qn[..., 2], qn[..., 3]
     out = np.empty((*qa.shape[:-1], 3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - w * z)
-    out[..., 0, 2] = 2 * (x * z + w * y)
-    out[..., 1, 0] = 2 * (x * y + w * z)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - w * x)
-    out[..., 2, 0] = 2 * (x * z - w * y)
-    out[..., 2, 1] = 2 * (y * z + w * x)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    for i, row in enumerate(unit_quaternion_rows(qn[..., 0], qn[..., 1], qn[..., 2], qn[..., 3])):
+        for j, value in enumerate(row):
+            out[..., i, j] = value
     return out
 
 

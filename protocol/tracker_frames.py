@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from protocol.errors import FrameLengthError, FrameValueError
 from protocol.profile import DEFAULT_PROFILE, TrackerProfile
-from protocol.rotation import quaternions_to_matrices
+from protocol.rotation import quaternions_to_matrices, unit_quaternion_rows
 from protocol.spherical import AngleConvention, spherical_to_cartesian, spherical_to_cartesian_array
 
 INPUT_FRAME_SIZE = 88
@@ -164,14 +164,6 @@ class TrackerMeasurement:
     valid: bool
 
 
-def _rotation_rows(w: float, x: float, y: float, z: float) -> tuple[tuple[float, float, float], ...]:
-    return (
-        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-    )
-
-
 def convert_measurement(frame: InputFrame, profile: TrackerProfile = DEFAULT_PROFILE) -> TrackerMeasurement:
     """Convert one input frame's spherical position and quaternion (the single-frame path)."""
     x, y, z = spherical_to_cartesian(frame.angle_hz, frame.angle_vt, frame.distance * 1000.0,
@@ -181,7 +173,7 @@ def convert_measurement(frame: InputFrame, profile: TrackerProfile = DEFAULT_PRO
     rotation = None
     quaternion_ok = math.isfinite(norm) and abs(norm - 1.0) <= profile.quaternion_norm_tolerance
     if quaternion_ok:
-        rotation = _rotation_rows(w / norm, qx / norm, qy / norm, qz / norm)
+        rotation = unit_quaternion_rows(w / norm, qx / norm, qy / norm, qz / norm)
     finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
     valid = bool(frame.status & profile.valid_bit) and quaternion_ok and finite
     return TrackerMeasurement((x, y, z), rotation, frame.quaternion, frame.status, frame.timestamp, valid)

@@ -17,6 +17,7 @@ from protocol.rotation import (
     matrix_to_quaternion,
     quaternion_to_matrix,
     quaternions_to_matrices,
+    unit_quaternion_rows,
 )
 from protocol.spherical import (
     AngleConvention,
@@ -92,6 +93,24 @@ def test_quaternion_round_trip(q) -> None:
     sign = 1.0 if np.dot(back, q) >= 0 else -1.0  # q and -q are the same rotation
     assert sign * back == pytest.approx(q, abs=1e-9)
     assert quaternions_to_matrices(np.array([q]))[0] == pytest.approx(R, abs=1e-12)
+
+
+def test_one_formula_for_the_single_batch_and_tracker_frame_paths() -> None:
+    from protocol.tracker_frames import InputFrame, convert_measurement
+
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    batch = quaternions_to_matrices(q)
+    rows = np.array(unit_quaternion_rows(*q.T)).transpose(2, 0, 1)
+    for k, qk in enumerate(q):
+        single = quaternion_to_matrix(qk)
+        frame = convert_measurement(InputFrame(status=2, distance=1.0, quaternion=tuple(float(c) for c in qk)))
+        # each path normalizes on its own (last-bit differences), then applies the same formula
+        for other in (batch[k], rows[k], np.array(frame.rotation)):
+            np.testing.assert_allclose(other, single, rtol=0, atol=1e-15)
+    s = math.sqrt(0.5)
+    assert np.array(unit_quaternion_rows(s, 0.0, 0.0, s)) == pytest.approx(np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]]))
 
 
 def test_kuka_known_values() -> None:
