@@ -108,7 +108,8 @@ async def test_job_ids_follow_the_slave_across_the_wrap():
     clock = ScaledClock(SCALE)
     bus = VirtualBus()
     keys = tracker_pdo_keys("cell", "wrap")
-    sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off(), initial_job_id=254)
+    sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off(),
+                     initial_job_id=254)
     client = TrackerClient(bus.transport(*keys.master()), clock, robust_config())
     async with sim, client:
         await client.wait_ready()
