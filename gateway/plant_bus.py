@@ -18,7 +18,7 @@ from typing import Any
 
 import zenoh
 
-from gateway.cli.common import to_jsonable
+from gateway.jsonable import to_jsonable
 
 
 class PlantBus:

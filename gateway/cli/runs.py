@@ -9,7 +9,8 @@ import json
 import sys
 from pathlib import Path
 
-from gateway.cli.common import CliFailure, print_json, to_jsonable
+from gateway.cli.common import CliFailure, print_json
+from gateway.jsonable import to_jsonable
 
 #: Default result store, the same path as the built-in cell configuration's.
 DEFAULT_DB = "var/gateway.sqlite3"
