@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 from gateway.cli.common import CliFailure, print_json
 from gateway.metrology.circles import fit_circle_3d
@@ -11,7 +10,7 @@ from gateway.metrology.csvio import read_points_csv
 from gateway.metrology.cylinders import fit_cylinder
 from gateway.metrology.planes import fit_plane
 from gateway.metrology.probe import compensate_probe
-from gateway.metrology.results import CircleFit, CylinderFit, PlaneFit, SphereFit
+from gateway.metrology.results import CircleFit, CylinderFit, PlaneFit, SphereFit, fit_json
 from gateway.metrology.spheres import fit_sphere
 
 FEATURES = ("plane", "circle", "sphere", "cylinder")
@@ -31,21 +30,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     fit.add_argument("--plane", help="circle only: CSV of plane points; the circle is fitted in that plane")
     fit.set_defaults(func=_run)
-
-
-def fit_json(fit: PlaneFit | CircleFit | SphereFit | CylinderFit) -> dict[str, Any]:
-    """The JSON view of a fit result (mm, unit vectors)."""
-    out: dict[str, Any]
-    if isinstance(fit, PlaneFit):
-        out = {"point": fit.point, "normal": fit.normal}
-    elif isinstance(fit, CircleFit):
-        out = {"center": fit.center, "normal": fit.normal, "radius": fit.radius, "diameter": fit.diameter}
-    elif isinstance(fit, SphereFit):
-        out = {"center": fit.center, "radius": fit.radius, "diameter": fit.diameter}
-    else:
-        out = {"point": fit.point_on_axis, "axis": fit.axis, "radius": fit.radius, "diameter": fit.diameter}
-    out.update({"rms": fit.rms, "max_abs": fit.max_abs, "n": fit.n, "std": fit.std})
-    return out
 
 
 def _run(args: argparse.Namespace) -> int:

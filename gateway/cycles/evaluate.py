@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gateway.cli.fit import fit_json
 from gateway.cycles.plan import Feature, InspectionPlan, Tolerance
 from gateway.metrology import (
     axis_angle_deg,
@@ -30,7 +29,7 @@ from gateway.metrology import (
     flatness,
     thickness,
 )
-from gateway.metrology.results import PlaneFit
+from gateway.metrology.results import PlaneFit, fit_json
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -113,3 +114,18 @@ def stats(residuals: Array) -> tuple[float, float]:
     if r.size == 0:
         return 0.0, 0.0
     return float(np.sqrt(np.mean(r * r))), float(np.max(np.abs(r)))
+
+
+def fit_json(fit: PlaneFit | CircleFit | SphereFit | CylinderFit) -> dict[str, Any]:
+    """The JSON view of a fit result (mm, unit vectors)."""
+    out: dict[str, Any]
+    if isinstance(fit, PlaneFit):
+        out = {"point": fit.point, "normal": fit.normal}
+    elif isinstance(fit, CircleFit):
+        out = {"center": fit.center, "normal": fit.normal, "radius": fit.radius, "diameter": fit.diameter}
+    elif isinstance(fit, SphereFit):
+        out = {"center": fit.center, "radius": fit.radius, "diameter": fit.diameter}
+    else:
+        out = {"point": fit.point_on_axis, "axis": fit.axis, "radius": fit.radius, "diameter": fit.diameter}
+    out.update({"rms": fit.rms, "max_abs": fit.max_abs, "n": fit.n, "std": fit.std})
+    return out
