@@ -76,7 +76,7 @@ class TrackerConfig:
     endpoint: str = "tcp/127.0.0.1:7447"
     #: Further [tracker] keys: gateway.tracker.config.TrackerLinkConfig fields (key_prefix, timeouts, ...).
     link: dict[str, Any] = field(default_factory=dict)
-    #: [sim.tracker] settings (see gateway.cli.sim.SIM_TRACKER_DEFAULTS).
+    #: [sim.tracker] settings (see sim_devices.tracker.settings.SIM_TRACKER_DEFAULTS).
     sim: dict[str, Any] = field(default_factory=dict)
 
 
@@ -242,8 +242,8 @@ def _cycles_config(data: dict[str, Any], source: str) -> CyclesConfig:
 
 
 def _check_tracker_settings(link: dict[str, Any], sim: dict[str, Any], source: str) -> None:
-    from gateway.cli.sim import sim_tracker_settings
     from gateway.tracker.config import TrackerLinkConfig
+    from sim_devices.tracker.settings import sim_tracker_settings
 
     try:
         TrackerLinkConfig.from_mapping(link)
@@ -475,23 +475,14 @@ class TrackerLink:
             raise
 
     def _build_sim(self, session: Any) -> Any:
-        from gateway.cli.sim import sim_tracker_settings
         from protocol.profile import DEFAULT_PROFILE, load_profile
-        from protocol.transforms import from_kuka
-        from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
+        from sim_devices.tracker.settings import sim_tracker_from_settings
         from sim_devices.tracker.zenoh_link import sim_tracker_transport
 
-        s = sim_tracker_settings(self.config.sim)
         cfg = self.link_config
         profile = load_profile(cfg.profile_path) if cfg.profile_path else DEFAULT_PROFILE
-        try:
-            target = self.target_source or FixedTarget(from_kuka(*s["target_position_mm"], *s["target_abc_deg"]))
-            noise = NoiseModel(seed=s["seed"]) if s["noise"] else NoiseModel.off()
-            return SimTracker(sim_tracker_transport(session, cfg.key_prefix, cfg.tracker_id), self.clock, target,
-                              profile=profile, rate_hz=float(s["rate_hz"]), noise=noise,
-                              max_wall_rate_hz=s["max_wall_rate_hz"], initial_job_id=int(s["initial_job_id"]))
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"[sim.tracker]: {exc}") from None
+        return sim_tracker_from_settings(sim_tracker_transport(session, cfg.key_prefix, cfg.tracker_id), self.clock,
+                                         self.config.sim, self.target_source, profile)
 
     async def stop(self) -> None:
         """Stop the client and the simulated tracker, close the sessions."""

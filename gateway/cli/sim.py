@@ -15,21 +15,9 @@ import contextlib
 import json
 import signal
 import sys
-from typing import Any
 
 from gateway.cli.tracker import add_link_options, read_link_file
 from runtime.errors import ConfigError
-
-#: [sim.tracker] settings and their defaults.
-SIM_TRACKER_DEFAULTS: dict[str, Any] = {
-    "rate_hz": 250.0,
-    "max_wall_rate_hz": 1000.0,
-    "seed": None,
-    "noise": True,
-    "target_position_mm": [1500.0, 1800.0, 700.0],
-    "target_abc_deg": [30.0, -10.0, 170.0],
-    "initial_job_id": 1,
-}
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -42,14 +30,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     tracker.set_defaults(func=_run_tracker)
 
 
-def sim_tracker_settings(values: dict[str, Any]) -> dict[str, Any]:
-    """[sim.tracker] merged over the defaults; unknown keys raise ConfigError."""
-    unknown = set(values) - set(SIM_TRACKER_DEFAULTS)
-    if unknown:
-        raise ConfigError(f"unknown [sim.tracker] setting(s) {sorted(unknown)}; known: {sorted(SIM_TRACKER_DEFAULTS)}")
-    return {**SIM_TRACKER_DEFAULTS, **values}
-
-
 def _run_tracker(args: argparse.Namespace) -> int:
     return asyncio.run(_serve_tracker(args))
 
@@ -57,33 +37,29 @@ def _run_tracker(args: argparse.Namespace) -> int:
 async def _serve_tracker(args: argparse.Namespace) -> int:
     from gateway.tracker.config import TrackerLinkConfig
     from protocol.profile import DEFAULT_PROFILE, load_profile
-    from protocol.transforms import from_kuka
     from runtime.clock import make_clock
     from runtime.zenoh_session import ZenohEndpoints, open_session
-    from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
+    from sim_devices.tracker.settings import sim_tracker_from_settings, sim_tracker_settings
     from sim_devices.tracker.zenoh_link import sim_tracker_transport
 
     link = read_link_file(args.config)
     keys_config = TrackerLinkConfig.from_mapping(link.tracker)  # validates prefix / id / profile path
     settings = sim_tracker_settings(link.sim)
-    seed = args.seed if args.seed is not None else settings["seed"]
+    if args.seed is not None:
+        settings["seed"] = args.seed
     endpoint = args.endpoint or link.endpoint
     try:
-        T = from_kuka(*settings["target_position_mm"], *settings["target_abc_deg"])
-        noise = NoiseModel(seed=seed) if settings["noise"] else NoiseModel.off()
         profile = load_profile(keys_config.profile_path) if keys_config.profile_path else DEFAULT_PROFILE
         clock = make_clock(args.time_scale)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"bad [sim.tracker] setting: {exc}") from None
     session = open_session(ZenohEndpoints(listen=(endpoint,)))
     try:
-        sim = SimTracker(sim_tracker_transport(session, keys_config.key_prefix, keys_config.tracker_id), clock,
-                         FixedTarget(T), profile=profile, rate_hz=float(settings["rate_hz"]), noise=noise,
-                         max_wall_rate_hz=settings["max_wall_rate_hz"],
-                         initial_job_id=int(settings["initial_job_id"]))
-    except ValueError as exc:
+        sim = sim_tracker_from_settings(sim_tracker_transport(session, keys_config.key_prefix, keys_config.tracker_id),
+                                        clock, settings, profile=profile)
+    except ConfigError:
         session.close()
-        raise ConfigError(f"bad [sim.tracker] setting: {exc}") from None
+        raise
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
