@@ -1,8 +1,8 @@
-"""The composition root: builds the measurement cell from one configuration file.
+"""The composition root: builds the measurement cell from its configuration.
 
-This is the only module that reads configuration files. A `Cell` is a list of components,
-each with ``async start()`` and ``async stop()``, started in order and stopped in reverse;
-later subsystems (Automation Interface supervisor, robot, world) are added in `build_cell` the
+The configuration schema and parser are in `gateway.cell_config` (re-exported here). A `Cell`
+is a list of components, each with ``async start()`` and ``async stop()``, started in order and
+stopped in reverse; later subsystems (Automation Interface supervisor, robot, world) are added in `build_cell` the
 same way and reach the PLC handshake through ``cell.handshake.set_blocker(...)``.
 """
 
@@ -10,21 +10,43 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
 from typing import Any, Protocol
 
+from gateway.cell_config import (
+    CellConfig,
+    CyclesConfig,
+    PlcConfig,
+    RobotCellConfig,
+    RtuConfig,
+    TrackerConfig,
+    default_config_text,
+    load_config,
+    parse_config,
+)
 from gateway.plc.actions import ActionRegistry
 from gateway.plc.events import EventLog
 from gateway.plc.handshake import Handshake
 from gateway.plc.image import RegisterImage
 from gateway.plc.modbus_server import ModbusFrontEnd, PlcModbusServer
 from gateway.plc.rtu import PlcRtuSlave, SerialSettings
-from protocol.registers import WordOrder
 from runtime.clock import Clock, make_clock
-from runtime.errors import ConfigError
+
+__all__ = [
+    "Cell",
+    "CellConfig",
+    "Component",
+    "CyclesConfig",
+    "PlcConfig",
+    "RobotCellConfig",
+    "RtuConfig",
+    "TrackerConfig",
+    "TrackerLink",
+    "build_cell",
+    "default_config_text",
+    "load_config",
+    "parse_config",
+]
 
 log = logging.getLogger(__name__)
 
@@ -39,239 +61,6 @@ class Component(Protocol):
     async def stop(self) -> None:
         """Stop and release resources."""
         ...
-
-
-# --- configuration ------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RtuConfig:
-    """[plc.rtu]"""
-
-    enabled: bool = False
-    port: str = ""
-    baudrate: int = 19200
-    parity: str = "E"
-    stopbits: int = 1
-
-
-@dataclass(frozen=True)
-class PlcConfig:
-    """[plc]"""
-
-    host: str = "127.0.0.1"
-    port: int = 5020
-    unit_id: int = 1
-    word_order: WordOrder = WordOrder.ABCD
-    rtu: RtuConfig = field(default_factory=RtuConfig)
-
-
-@dataclass(frozen=True)
-class TrackerConfig:
-    """[tracker] (and [sim.tracker] for the embedded simulated tracker)."""
-
-    #: "simulated": embedded simulated AT960; "external": a tracker already on Zenoh; "none".
-    kind: str = "simulated"
-    #: Zenoh endpoint: the embedded simulated tracker listens here, the gateway connects to it.
-    endpoint: str = "tcp/127.0.0.1:7447"
-    #: Further [tracker] keys: gateway.tracker.config.TrackerLinkConfig fields (key_prefix, timeouts, ...).
-    link: dict[str, Any] = field(default_factory=dict)
-    #: [sim.tracker] settings (see sim_devices.tracker.settings.SIM_TRACKER_DEFAULTS).
-    sim: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class RobotCellConfig:
-    """[world], [io], [robot]: the Automation Interface lines and the robot (simulated or real)."""
-
-    #: "simulated": the simulated world, Automation Interface and robot run in this process;
-    #: "external": real (or separately started) devices; "none": no robot side (PLC actions 1-4 only).
-    kind: str = "none"
-    world: str = "default"
-    seed: int = 0
-    prefix: str = "cell/robot"
-    io: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class CyclesConfig:
-    """[storage], [plant], [cycles]."""
-
-    storage_path: str = "var/gateway.sqlite3"
-    plant_prefix: str = "plant"
-    cell_id: str = "cell1"
-    retries: int = 1
-    calibration: dict[str, Any] = field(default_factory=dict)
-    tip_in_tmac_mm: tuple[float, float, float] = (0.0, 0.0, -130.0)
-
-
-@dataclass(frozen=True)
-class CellConfig:
-    """The whole cell configuration."""
-
-    time_scale: float = 1.0
-    plc: PlcConfig = field(default_factory=PlcConfig)
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    robot: RobotCellConfig = field(default_factory=RobotCellConfig)
-    cycles: CyclesConfig = field(default_factory=CyclesConfig)
-    source: str = "<built-in>"
-
-
-TRACKER_KINDS = ("simulated", "external", "none")
-
-
-def _section(data: dict[str, Any], key: str, where: str) -> dict[str, Any]:
-    value = data.get(key, {})
-    if not isinstance(value, dict):
-        raise ConfigError(f"{where}: [{key}] must be a table")
-    return value
-
-
-def _typed(section: dict[str, Any], key: str, kind: type, default: Any, where: str) -> Any:
-    value = section.get(key, default)
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-        raise ConfigError(f"{where}: {key} must be {kind.__name__}, got {value!r}")
-    return value
-
-
-def parse_config(text: str, source: str = "<string>") -> CellConfig:
-    """Parse and check a cell configuration (TOML); raises ConfigError saying what to fix."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML ({exc})") from None
-    clock = _section(data, "clock", source)
-    plc = _section(data, "plc", source)
-    rtu = _section(plc, "rtu", source)
-    tracker = _section(data, "tracker", source)
-    time_scale = _typed(clock, "time_scale", float, 1.0, f"{source} [clock]")
-    if not time_scale > 0:
-        raise ConfigError(f"{source} [clock]: time_scale must be > 0, got {time_scale}")
-    order = _typed(plc, "word_order", str, "ABCD", f"{source} [plc]")
-    try:
-        word_order = WordOrder(order.upper())
-    except ValueError:
-        raise ConfigError(f"{source} [plc]: word_order must be one of ABCD, CDAB, BADC, DCBA, got {order!r}") from None
-    port = _typed(plc, "port", int, 5020, f"{source} [plc]")
-    unit_id = _typed(plc, "unit_id", int, 1, f"{source} [plc]")
-    if not 0 < port < 65536:
-        raise ConfigError(f"{source} [plc]: port must be 1..65535, got {port}")
-    if not 0 <= unit_id <= 247:
-        raise ConfigError(f"{source} [plc]: unit_id must be 0..247, got {unit_id}")
-    kind = _typed(tracker, "kind", str, "simulated", f"{source} [tracker]")
-    if kind not in TRACKER_KINDS:
-        raise ConfigError(f"{source} [tracker]: kind must be one of {', '.join(TRACKER_KINDS)}, got {kind!r}")
-    endpoint = _typed(tracker, "endpoint", str, "tcp/127.0.0.1:7447", f"{source} [tracker]")
-    if "/" not in endpoint:
-        raise ConfigError(f"{source} [tracker]: endpoint must look like 'tcp/127.0.0.1:7447', got {endpoint!r}")
-    link = {k: v for k, v in tracker.items() if k not in ("kind", "endpoint")}
-    sim = _section(_section(data, "sim", source), "tracker", f"{source} [sim]")
-    if kind != "none":
-        _check_tracker_settings(link, sim, source)
-    where = f"{source} [plc.rtu]"
-    rtu_cfg = RtuConfig(
-        enabled=_typed(rtu, "enabled", bool, False, where), port=_typed(rtu, "port", str, "", where),
-        baudrate=_typed(rtu, "baudrate", int, 19200, where), parity=_typed(rtu, "parity", str, "E", where),
-        stopbits=_typed(rtu, "stopbits", int, 1, where),
-    )
-    if rtu_cfg.enabled and not rtu_cfg.port:
-        raise ConfigError(f"{where}: enabled but no port given")
-    if rtu_cfg.parity not in ("N", "E", "O"):
-        raise ConfigError(f"{where}: parity must be N, E or O, got {rtu_cfg.parity!r}")
-    robot_cfg = _robot_config(data, source)
-    cycles_cfg = _cycles_config(data, source)
-    if robot_cfg.kind != "none" and kind == "none":
-        raise ConfigError(f"{source}: a robot side needs a tracker; set [tracker] kind")
-    return CellConfig(
-        time_scale=time_scale,
-        robot=robot_cfg,
-        cycles=cycles_cfg,
-        plc=PlcConfig(host=_typed(plc, "host", str, "127.0.0.1", f"{source} [plc]"), port=port, unit_id=unit_id,
-                      word_order=word_order, rtu=rtu_cfg),
-        tracker=TrackerConfig(kind=kind, endpoint=endpoint, link=link, sim=dict(sim)),
-        source=source,
-    )
-
-
-ROBOT_KINDS = ("simulated", "external", "none")
-
-
-def _robot_config(data: dict[str, Any], source: str) -> RobotCellConfig:
-    from gateway.io.factory import IOConfig
-
-    robot = _section(data, "robot", source)
-    world = _section(data, "world", source)
-    io = dict(_section(data, "io", source))
-    where = f"{source} [robot]"
-    kind = _typed(robot, "kind", str, "none", where)
-    if kind not in ROBOT_KINDS:
-        raise ConfigError(f"{where}: kind must be one of {', '.join(ROBOT_KINDS)}, got {kind!r}")
-    try:
-        IOConfig.from_dict(io)
-    except (ConfigError, TypeError) as exc:
-        raise ConfigError(f"{source}: {exc}") from None
-    return RobotCellConfig(kind=kind, world=_typed(world, "name", str, "default", f"{source} [world]"),
-                           seed=_typed(world, "seed", int, 0, f"{source} [world]"),
-                           prefix=_typed(robot, "prefix", str, "cell/robot", where), io=io)
-
-
-def _cycles_config(data: dict[str, Any], source: str) -> CyclesConfig:
-    from gateway.cycles.calibration import CalibrationSettings
-
-    storage = _section(data, "storage", source)
-    plant = _section(data, "plant", source)
-    cycles = _section(data, "cycles", source)
-    calibration = dict(_section(cycles, "calibration", f"{source} [cycles]"))
-    unknown = set(calibration) - set(CalibrationSettings.__dataclass_fields__)
-    if unknown:
-        raise ConfigError(f"{source} [cycles.calibration]: unknown keys {sorted(unknown)}")
-    tip = cycles.get("tip_in_tmac_mm", [0.0, 0.0, -130.0])
-    if not (isinstance(tip, list) and len(tip) == 3 and all(isinstance(v, (int, float)) for v in tip)):
-        raise ConfigError(f"{source} [cycles]: tip_in_tmac_mm must be three numbers (mm)")
-    retries = _typed(cycles, "retries", int, 1, f"{source} [cycles]")
-    if not 0 <= retries <= 10:
-        raise ConfigError(f"{source} [cycles]: retries must be 0..10, got {retries}")
-    return CyclesConfig(
-        storage_path=_typed(storage, "path", str, "var/gateway.sqlite3", f"{source} [storage]"),
-        plant_prefix=_typed(plant, "prefix", str, "plant", f"{source} [plant]"),
-        cell_id=_typed(plant, "cell_id", str, "cell1", f"{source} [plant]"),
-        retries=retries, calibration=calibration, tip_in_tmac_mm=tuple(float(v) for v in tip),  # type: ignore[arg-type]
-    )
-
-
-def _check_tracker_settings(link: dict[str, Any], sim: dict[str, Any], source: str) -> None:
-    from gateway.tracker.config import TrackerLinkConfig
-    from sim_devices.tracker.settings import sim_tracker_settings
-
-    try:
-        TrackerLinkConfig.from_mapping(link)
-        sim_tracker_settings(sim)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from None
-    except TypeError as exc:
-        raise ConfigError(f"{source} [tracker]: {exc}") from None
-
-
-def default_config_text() -> str:
-    """The built-in configuration (gateway/config/default_cell.toml)."""
-    return resources.files("gateway").joinpath("config", "default_cell.toml").read_text(encoding="utf-8")
-
-
-def load_config(path: str | Path | None = None) -> CellConfig:
-    """The configuration from `path`, or the built-in one."""
-    if path is None:
-        return parse_config(default_config_text(), "<built-in default_cell.toml>")
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read cell configuration {p}: {exc.strerror}") from None
-    return parse_config(text, str(p))
-
-
-# --- the cell -------------------------------------------------------------------------------
 
 
 @dataclass
