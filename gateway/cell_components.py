@@ -1,15 +1,36 @@
-"""Components of the cell beyond the PLC link: Zenoh sessions, the simulated devices, the robot
-side, storage, the plant bus and the measurement service. `gateway/cell.py` composes them."""
+"""The gateway-side components of the cell beyond the PLC link: Zenoh sessions, the tracker link,
+the robot side, storage and the plant bus. `gateway/cell.py` composes them; the simulated devices
+are composed in `gateway/simulated_cell.py`."""
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+import zenoh
+from numpy.typing import NDArray
 
 from gateway.storage import Store
 from runtime.clock import Clock
+from runtime.errors import GatewayError
 from runtime.zenoh_session import ZenohEndpoints, open_session
+
+if TYPE_CHECKING:
+    from gateway.cell_config import TrackerConfig
+    from gateway.cycles.orchestrator import MoveOutcome
+    from gateway.cycles.service import MeasurementService
+    from gateway.io.factory import IOConfig
+    from gateway.io.supervisor import AutomationInterfaceSupervisor
+    from gateway.plant_bus import PlantBus
+    from gateway.robot.factory import RobotSide
+    from gateway.robot.port import RobotLinkPort
+    from gateway.tracker.client import TrackerClient
+    from gateway.tracker.measurement import TimedMeasurement
+
+Pose = tuple[float, float, float, float, float, float]
 
 log = logging.getLogger(__name__)
 
@@ -26,14 +47,28 @@ class ZenohSessions:
     def __init__(self, endpoint: str, simulated: bool) -> None:
         self.endpoint = endpoint
         self.simulated = simulated
-        self.sim: Any = None
-        self.gateway: Any = None
+        #: The simulated side's session (router, listens) when there are simulated devices.
+        self.sim: zenoh.Session | None = None
+        #: The gateway's session (client, connects).
+        self.gateway: zenoh.Session | None = None
 
     async def start(self) -> None:
         """Open the sessions (the simulated side first: it listens)."""
         if self.simulated:
             self.sim = open_session(ZenohEndpoints(mode="router", listen=(self.endpoint,)))
         self.gateway = open_session(ZenohEndpoints(mode="client", connect=(self.endpoint,)))
+
+    def gateway_session(self) -> zenoh.Session:
+        """The gateway's session; GatewayError before `start`."""
+        if self.gateway is None:
+            raise GatewayError("the gateway's Zenoh session is not open (start the sessions first)")
+        return self.gateway
+
+    def sim_session(self) -> zenoh.Session:
+        """The simulated side's session; GatewayError before `start` or without simulated devices."""
+        if self.sim is None:
+            raise GatewayError("no Zenoh session for simulated devices (none configured, or not started)")
+        return self.sim
 
     async def stop(self) -> None:
         """Close both sessions."""
@@ -43,62 +78,31 @@ class ZenohSessions:
         self.gateway = self.sim = None
 
 
-class SimulatedCellDevices:
-    """The simulated world, Automation Interface (as a Modbus/CANopen I/O module) and robot."""
-
-    def __init__(self, world: str, clock: Clock, sessions: ZenohSessions, io: Any, prefix: str, seed: int) -> None:
-        from sim_devices.world import load_world
-
-        self.world_config = load_world(world)
-        self.clock, self.sessions, self.io, self.prefix, self.seed = clock, sessions, io, prefix, seed
-        self.sim: Any = None
+class InProcessDevices(Protocol):
+    """Devices running in this process (the simulated cell): the virtual I/O backend reaches them directly."""
 
     @property
-    def world(self) -> Any:
-        """The simulated world (ground truth), once started."""
-        return None if self.sim is None else self.sim.world
-
-    def tmac_pose(self, cell_time: float) -> Any:
-        """Target source of the simulated tracker: the world's true T-Mac pose (None before start)."""
-        return None if self.sim is None else self.sim.world.tmac_pose(cell_time)
-
-    async def start(self) -> None:
-        """Build and start the simulated devices on the simulated side's session."""
-        from sim_devices.world.cell import build_sim_cell
-
-        kwargs: dict[str, Any] = {}
-        if self.io.backend == "modbus":
-            kwargs["modbus"] = (self.io.host, self.io.port)
-        elif self.io.backend == "canopen":
-            kwargs["canopen"] = (self.io.channel, self.io.node_id)
-            kwargs["canopen_interface"] = self.io.interface
-        self.sim = build_sim_cell(self.world_config, self.clock, session=self.sessions.sim, prefix=self.prefix,
-                                  seed=self.seed, **kwargs)
-        await self.sim.start()
-
-    async def stop(self) -> None:
-        """Stop the simulated devices."""
-        if self.sim is not None:
-            await self.sim.stop()
-            self.sim = None
+    def interface(self) -> object | None:
+        """The in-process Automation Interface, once started (None otherwise)."""
+        ...
 
 
 class RobotSideComponent:
     """The gateway's digital I/O, Automation Interface supervisor and robot link."""
 
-    def __init__(self, io_config: Any, clock: Clock, sessions: ZenohSessions, prefix: str,
-                 devices: SimulatedCellDevices | None) -> None:
+    def __init__(self, io_config: IOConfig, clock: Clock, sessions: ZenohSessions, prefix: str,
+                 devices: InProcessDevices | None = None) -> None:
         self.io_config, self.clock, self.sessions = io_config, clock, sessions
         self.prefix, self.devices = prefix, devices
-        self.side: Any = None
-        self._fault_observers: list[Any] = []
-        self._bindings: list[Any] = []
+        self.side: RobotSide | None = None
+        self._fault_observers: list[Callable[[str], None]] = []
+        self._bindings: list[Callable[[AutomationInterfaceSupervisor], object]] = []
 
-    def on_fault(self, callback: Any) -> None:
+    def on_fault(self, callback: Callable[[str], None]) -> None:
         """Call `callback(reason)` on every supervisor fault (registered at start)."""
         self._fault_observers.append(callback)
 
-    def bind(self, binder: Any) -> None:
+    def bind(self, binder: Callable[[AutomationInterfaceSupervisor], object]) -> None:
         """Call `binder(supervisor)` once the supervisor exists (e.g. to hold RobotReady)."""
         self._bindings.append(binder)
 
@@ -106,8 +110,9 @@ class RobotSideComponent:
         """Build and start the robot side."""
         from gateway.robot.factory import build_robot_side
 
-        device = self.devices.sim.interface if self.devices and self.io_config.backend == "virtual" else None
-        self.side = build_robot_side(self.io_config, self.clock, self.sessions.gateway, self.prefix, device=device)
+        device = self.devices.interface if self.devices is not None and self.io_config.backend == "virtual" else None
+        self.side = build_robot_side(self.io_config, self.clock, self.sessions.gateway_session(), self.prefix,
+                                     device=device)
         for callback in self._fault_observers:
             self.side.supervisor.on_fault(callback)
         for binder in self._bindings:
@@ -130,12 +135,12 @@ class LazyRobotPort:
 
     def __init__(self, component: RobotSideComponent) -> None:
         self.component = component
-        self._port: Any = None
+        self._port: RobotLinkPort | None = None
 
-    async def move(self, pose: Any, approach: Any, probing: bool, via: tuple[Any, ...] = ()) -> Any:
+    async def move(self, pose: Pose, approach: NDArray[np.float64] | None, probing: bool,
+                   via: tuple[Pose, ...] = ()) -> MoveOutcome:
         """Delegate to gateway.robot.port.RobotLinkPort (one per started robot link)."""
         from gateway.robot.port import RobotLinkPort
-        from runtime.errors import GatewayError
 
         if self.component.side is None:
             raise GatewayError("robot side not started")
@@ -166,14 +171,14 @@ class PlantBusComponent:
 
     def __init__(self, sessions: ZenohSessions, prefix: str, cell_id: str) -> None:
         self.sessions, self.prefix, self.cell_id = sessions, prefix, cell_id
-        self.bus: Any = None
-        self.service: Any = None
+        self.bus: PlantBus | None = None
+        self.service: MeasurementService | None = None
 
     async def start(self) -> None:
         """Declare the queryables; hand the bus to the measurement service."""
         from gateway.plant_bus import PlantBus
 
-        self.bus = PlantBus(self.sessions.gateway, self.prefix, self.cell_id)
+        self.bus = PlantBus(self.sessions.gateway_session(), self.prefix, self.cell_id)
         self.bus.set_state(state="idle")
         if self.service is not None:
             self.service.plant_bus = self.bus
@@ -185,3 +190,82 @@ class PlantBusComponent:
         if self.bus is not None:
             self.bus.close()
             self.bus = None
+
+
+class TrackerLink:
+    """The gateway's tracker client on Zenoh (the simulated AT960, if any, is a separate component).
+
+    It is the tracker API the PLC actions use (online, go_to, stationary, set_target, shutdown,
+    abort), delegating to `gateway.tracker.client.TrackerClient` once started.
+    """
+
+    def __init__(self, config: TrackerConfig, clock: Clock, sessions: ZenohSessions | None = None) -> None:
+        from gateway.tracker.config import TrackerLinkConfig
+
+        #: Shared Zenoh sessions; None = open our own (connecting to the configured endpoint).
+        self.sessions = sessions
+        self.config = config
+        self.link_config = TrackerLinkConfig.from_mapping(config.link)
+        self.clock = clock
+        self.client: TrackerClient | None = None
+        self._sessions: list[zenoh.Session] = []
+
+    async def start(self) -> None:
+        """Open the Zenoh session (unless shared) and start the client."""
+        from gateway.tracker.client import TrackerClient, master_transport
+
+        try:
+            session = self.sessions.gateway if self.sessions is not None else None
+            if session is None:
+                session = open_session(ZenohEndpoints(connect=(self.config.endpoint,)))
+                self._sessions.append(session)
+            self.client = TrackerClient(master_transport(session, self.link_config), self.clock, self.link_config)
+            self.client.start()
+        except BaseException:
+            await self.stop()
+            raise
+
+    async def stop(self) -> None:
+        """Stop the client, close our own session."""
+        if self.client is not None:
+            await self.client.stop()
+            self.client = None
+        while self._sessions:
+            self._sessions.pop().close()
+
+    @property
+    def online(self) -> bool:
+        """True while tracker frames arrive."""
+        return self.client is not None and self.client.online
+
+    def _started(self) -> TrackerClient:
+        if self.client is None:
+            from gateway.tracker.errors import FailureReason, TrackerCommandError
+
+            raise TrackerCommandError("-", FailureReason.LINK_OFFLINE, "offline", detail="tracker link not started")
+        return self.client
+
+    async def go_to(self, hz_rad: float, v_rad: float, distance_m: float, find_target: bool) -> None:
+        """Laser go-to position."""
+        await self._started().go_to(hz_rad, v_rad, distance_m, find_target)
+
+    async def stationary(self, mode: int | str) -> TimedMeasurement:
+        """Stationary measurement."""
+        return await self._started().stationary(mode)
+
+    async def next_valid(self, timeout: float) -> TimedMeasurement:
+        """The next valid cyclic sample (the sample at a probe touch)."""
+        return await self._started().next_valid(timeout)
+
+    async def set_target(self, target_id: int) -> None:
+        """Preselect a target."""
+        await self._started().set_target(target_id)
+
+    async def shutdown(self) -> None:
+        """Shut the tracker down."""
+        await self._started().shutdown()
+
+    async def abort(self) -> None:
+        """Abort the running command."""
+        if self.client is not None:
+            await self.client.abort()

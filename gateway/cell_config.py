@@ -215,11 +215,13 @@ def _cycles_config(data: dict[str, Any], source: str) -> CyclesConfig:
 
 def _check_tracker_settings(link: dict[str, Any], sim: dict[str, Any], source: str) -> None:
     from gateway.tracker.config import TrackerLinkConfig
-    from sim_devices.tracker.settings import sim_tracker_settings
 
     try:
         TrackerLinkConfig.from_mapping(link)
-        sim_tracker_settings(sim)
+        if sim:  # the simulated tracker's own schema, only when the file has a [sim.tracker] table
+            from gateway.simulated_cell import check_sim_tracker_settings
+
+            check_sim_tracker_settings(sim)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     except TypeError as exc:

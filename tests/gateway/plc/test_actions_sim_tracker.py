@@ -79,10 +79,10 @@ async def test_all_four_actions_against_the_simulated_tracker(cell):
     got_q = np.array([r["q0"], r["q1"], r["q2"], r["q3"]])
     np.testing.assert_allclose(got_q if got_q[0] >= 0 else -got_q, q, atol=1e-6)
     assert r["valid"] == 1 and r["status"] & 0b10
-    assert [e[2:] for e in cell.tracker.sim.command_log] == [
+    assert [e[2:] for e in cell.devices.tracker.command_log] == [
         ("STATIONARY_MEASUREMENT", "COMPLETED"), ("GO_TO_POSITION", "COMPLETED"), ("SET_TARGET", "COMPLETED"),
         ("SHUTDOWN", "COMPLETED")]
-    assert cell.tracker.sim.selected_target_id == 1
+    assert cell.devices.tracker.selected_target_id == 1
     assert cell_status == CellStatus.TRACKER_OFFLINE
 
 
@@ -91,10 +91,10 @@ async def test_tracker_errors_reach_the_plc_as_error_ids(cell):
     try:
         unknown_target = await plc.run_action(3, {"TargetId": 99})
         tracker_code = await plc.read_value(13, "u16")
-        cell.tracker.sim.lose_beam()
+        cell.devices.tracker.lose_beam()
         no_beam = await plc.run_action(2, {"StationaryMode": 1}, ("measurement",))
         no_beam_code = await plc.read_value(13, "u16")
-        cell.tracker.sim.restore_beam()
+        cell.devices.tracker.restore_beam()
         ok = await plc.run_action(2, {"StationaryMode": 1}, ("measurement",))
     finally:
         plc.close()
@@ -102,7 +102,7 @@ async def test_tracker_errors_reach_the_plc_as_error_ids(cell):
     assert tracker_code == int(cell.tracker.client.profile.TrackerError["INVALID_ARGUMENTS"])
     # beam lost: the tracker refuses the measurement with its "no target" error
     assert no_beam.error and no_beam.error_id == ErrorID.TRACKER_COMMAND_FAILED
-    assert no_beam_code == int(cell.tracker.client.profile.TrackerError[cell.tracker.sim.no_target_error])
+    assert no_beam_code == int(cell.tracker.client.profile.TrackerError[cell.devices.tracker.no_target_error])
     assert ok.done and ok.results["valid"] == 1
 
 
@@ -110,12 +110,12 @@ async def test_link_silence_holds_robot_ready_low_with_a_reason(cell):
     plc = await plc_for(cell)
     try:
         await plc.wait_for(lambda f: f.robot_ready, 30.0, "RobotReady")
-        cell.tracker.sim.silence()
+        cell.devices.tracker.silence()
         await plc.wait_for(lambda f: not f.robot_ready, 30.0, "RobotReady low")
         status = await plc.read_value(3, "u16")
         await plc.start_action(3, {"TargetId": 1}, wait_ready=False)
         refused = await plc.finish_action(3)
-        cell.tracker.sim.resume()
+        cell.devices.tracker.resume()
         await plc.wait_for(lambda f: f.robot_ready, 30.0, "RobotReady back")
         back = await plc.read_value(3, "u16")
     finally:
