@@ -49,6 +49,12 @@ def sim_tracker(session: zenoh.Session, clock: Clock, link: TrackerLinkConfig, s
     return sim_tracker_from_settings(transport, clock, settings, target, profile)
 
 
+def world_tracker(session: zenoh.Session, clock: Clock, link: TrackerLinkConfig, world: World,
+                  seed: int | None) -> SimTracker:
+    """The simulated AT960 (not started, device defaults) watching the world's T-Mac."""
+    return SimTracker(sim_tracker_transport(session, link.key_prefix, link.tracker_id), clock, world, seed=seed)
+
+
 def sim_robot_side(world: WorldConfig | str, clock: Clock, io: IOConfig, *, endpoints: ZenohEndpoints | None = None,
                    session: zenoh.Session | None = None, prefix: str = DEFAULT_PREFIX, seed: int | None = 0) -> SimCell:
     """The simulated world, Automation Interface (exposed the way `io` reaches it) and robot, not started.

@@ -97,25 +97,23 @@ def _free_port() -> int:
 
 
 async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: tuple[float, float, float]) -> int:
-    from sim_devices.world.cell import build_sim_cell
+    from gateway.simulated_cell import sim_robot_side
 
     use_tracker = not args.no_tracker
 
     clock = make_clock(args.time_scale)
     zport = _free_port()
     gateway_session = open_session(ZenohEndpoints(listen=(loopback(zport),)))
-    kwargs: dict = {}
     if args.io == "modbus":
-        mport = _free_port()
-        kwargs["modbus"] = ("127.0.0.1", mport)
-        io_config = IOConfig(backend="modbus", port=mport)
+        io_config = IOConfig(backend="modbus", host="127.0.0.1", port=_free_port())
     elif args.io == "canopen":
         channel = f"gateway-robot-probe-{os.getpid()}-{next(_channels)}"
-        kwargs["canopen"] = (channel, 0x21)
         io_config = IOConfig(backend="canopen", channel=channel, interface="virtual", node_id=0x21)
     else:
         io_config = IOConfig(backend="virtual")
-    sim = build_sim_cell(args.world, clock, ZenohEndpoints(connect=(loopback(zport),)), seed=args.seed, **kwargs)
+    # the simulated world, Automation Interface (served on the chosen I/O backend) and robot
+    sim = sim_robot_side(args.world, clock, io_config, endpoints=ZenohEndpoints(connect=(loopback(zport),)),
+                         seed=args.seed)
     world = sim.world
     T_tracker_frame = {
         "robot": world.T_tracker_robot, "tracker": np.eye(4),

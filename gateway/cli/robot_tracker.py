@@ -1,6 +1,6 @@
 """The tracker-measured tip centre for `gateway robot probe`.
 
-Runs the simulated AT960 (`sim_devices.tracker.SimTracker`) with the world as its target source
+Runs the simulated AT960 (`gateway.simulated_cell.world_tracker`) with the world as its target source
 and the gateway's `TrackerClient`, over Zenoh, and takes a stationary measurement while the
 robot stands at the touch: tip centre = T_tracker_tmac @ p_tmac_tip.
 """
@@ -14,12 +14,11 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from gateway.simulated_cell import world_tracker
 from gateway.tracker import TrackerClient, TrackerLinkConfig
 from gateway.tracker.client import master_transport
 from protocol.transforms import apply, make_transform
 from runtime.clock import Clock
-from sim_devices.tracker import SimTracker
-from sim_devices.tracker.zenoh_link import sim_tracker_transport
 
 
 class TrackerProbe:
@@ -44,8 +43,7 @@ async def tracker_probe(world: Any, clock: Clock, gateway_session: zenoh.Session
                         seed: int) -> AsyncIterator[TrackerProbe]:
     """Start the simulated tracker (target source: the world) and the gateway's client on Zenoh."""
     config = TrackerLinkConfig(key_prefix="cell", tracker_id="probe", offline_timeout_s=20.0, ready_timeout_s=20.0)
-    sim = SimTracker(sim_tracker_transport(sim_session, config.key_prefix, config.tracker_id), clock, world,
-                     seed=seed)
+    sim = world_tracker(sim_session, clock, config, world, seed)
     client = TrackerClient(master_transport(gateway_session, config), clock, config)
     sim.start()
     client.start()

@@ -35,29 +35,24 @@ def _run_tracker(args: argparse.Namespace) -> int:
 
 
 async def _serve_tracker(args: argparse.Namespace) -> int:
+    from gateway.simulated_cell import check_sim_tracker_settings, sim_tracker
     from gateway.tracker.config import TrackerLinkConfig
-    from protocol.profile import DEFAULT_PROFILE, load_profile
     from runtime.clock import make_clock
     from runtime.zenoh_session import ZenohEndpoints, open_session
-    from sim_devices.tracker.settings import sim_tracker_from_settings, sim_tracker_settings
-    from sim_devices.tracker.zenoh_link import sim_tracker_transport
 
     link = read_link_file(args.config)
     keys_config = TrackerLinkConfig.from_mapping(link.tracker)  # validates prefix / id / profile path
-    settings = sim_tracker_settings(link.sim)
-    if args.seed is not None:
-        settings["seed"] = args.seed
+    check_sim_tracker_settings(link.sim)
+    settings = link.sim if args.seed is None else {**link.sim, "seed": args.seed}
     endpoint = args.endpoint or link.endpoint
     try:
-        profile = load_profile(keys_config.profile_path) if keys_config.profile_path else DEFAULT_PROFILE
         clock = make_clock(args.time_scale)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"bad [sim.tracker] setting: {exc}") from None
     session = open_session(ZenohEndpoints(listen=(endpoint,)))
     try:
-        sim = sim_tracker_from_settings(sim_tracker_transport(session, keys_config.key_prefix, keys_config.tracker_id),
-                                        clock, settings, profile=profile)
-    except ConfigError:
+        sim = sim_tracker(session, clock, keys_config, settings)
+    except BaseException:
         session.close()
         raise
     stop = asyncio.Event()
