@@ -1,10 +1,20 @@
-"""The protocol package's error hierarchy: every decoder raises only these."""
+"""The root of every deliberate error in the cell, and the protocol package's errors.
+
+`CellError` is the one root: `ProtocolError` (codecs, here) and `runtime.errors.GatewayError`
+(the gateway, the shared runtime, the simulators) derive from it, so a caller that reports any
+deliberate failure (the CLI) catches `CellError` once. It lives here because `protocol/` imports
+nothing else. Every decoder raises only `ProtocolError`s.
+"""
 
 from __future__ import annotations
 
 
-class ProtocolError(ValueError):
-    """Base of every error raised by `protocol/` codecs and conversions."""
+class CellError(Exception):
+    """Root of every error the cell's code raises on purpose; messages say what happened and what to do."""
+
+
+class ProtocolError(CellError, ValueError):
+    """Base of every error raised by `protocol/` codecs and conversions (also a ValueError)."""
 
 
 class FrameLengthError(ProtocolError):

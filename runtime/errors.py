@@ -1,14 +1,16 @@
 """The gateway's error hierarchy. Messages tell an operator what happened and what to do.
 
-Codec errors from `protocol/` (ProtocolError) are a separate root; the CLI reports both as a
-one-line message.
+`GatewayError` and the codecs' `ProtocolError` both derive from `protocol.errors.CellError`, the
+one root of every deliberate error; the CLI reports any of them as a one-line message.
 """
 
 from __future__ import annotations
 
+from protocol.errors import CellError
 
-class GatewayError(Exception):
-    """Base of every error the gateway raises on purpose."""
+
+class GatewayError(CellError):
+    """Base of every error the gateway (and the shared runtime and simulators) raises on purpose."""
 
 
 class ConfigError(GatewayError):

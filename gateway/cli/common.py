@@ -7,6 +7,7 @@ import sys
 from typing import Any
 
 from gateway.jsonable import to_jsonable
+from runtime.errors import GatewayError
 
 
 def print_json(value: Any) -> None:
@@ -15,7 +16,7 @@ def print_json(value: Any) -> None:
     sys.stdout.write("\n")
 
 
-class CliFailure(Exception):
+class CliFailure(GatewayError):
     """A failure reported as one line on stderr with a chosen exit code."""
 
     def __init__(self, message: str, exit_code: int = 2) -> None:

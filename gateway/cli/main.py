@@ -8,8 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from gateway.cli.common import CliFailure
-from protocol.errors import ProtocolError
-from runtime.errors import GatewayError
+from protocol.errors import CellError
 
 #: CLI modules under gateway.cli, each with `register(subparsers)`. Order = order in --help.
 SUBCOMMAND_MODULES = ["frame", "runs", "docs", "demo", "fit", "register", "tracker", "sim", "regmap", "up", "robot"]
@@ -32,12 +31,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except CliFailure as exc:
+    except CellError as exc:  # the root of every deliberate error (gateway, runtime, simulators, codecs)
         print(f"gateway: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except (GatewayError, ProtocolError) as exc:
-        print(f"gateway: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code if isinstance(exc, CliFailure) else 2
     except KeyboardInterrupt:
         print("gateway: interrupted", file=sys.stderr)
         return 130

@@ -15,14 +15,15 @@ from pymodbus.pdu import ModbusPDU
 
 from protocol.registers import WordOrder, decode_value, encode_value
 from runtime.clock import Clock, RealClock
+from runtime.errors import DeviceTimeout, TransportError
 from sim_devices.line_plc import addresses as addr
 
 
-class HandshakeTimeout(Exception):
+class HandshakeTimeout(DeviceTimeout):
     """The gateway did not reach the awaited handshake state in time."""
 
 
-class ModbusRefused(Exception):
+class ModbusRefused(TransportError):
     """The gateway answered a request with a Modbus exception."""
 
     def __init__(self, function: str, exception_code: int) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from protocol.errors import CellError
 from protocol.profile import TrackerProfile
 from protocol.spherical import AngleConvention, cartesian_to_spherical, spherical_to_cartesian
 
@@ -45,7 +46,7 @@ class JobTiming:
     stationary_time_scale: float = 1.0
 
 
-class JobFailed(Exception):
+class JobFailed(CellError):
     """A command ends in ERROR with this profile error code."""
 
     def __init__(self, code: int) -> None:

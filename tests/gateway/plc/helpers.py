@@ -19,6 +19,7 @@ from gateway.plc.tracker_watch import TrackerLinkWatch
 from protocol.registers import WordOrder
 from protocol.tracker_frames import TrackerMeasurement
 from runtime.clock import Clock, ScaledClock
+from runtime.errors import GatewayError
 from tests.conftest import free_tcp_port
 
 
@@ -46,7 +47,7 @@ class SleepAction:
         return ActionResult({"ResultVerdict": 1, "ResultDiameter": 59.665})
 
 
-class BenchTrackerError(Exception):
+class BenchTrackerError(GatewayError):
     """Stands in for gateway.tracker.errors.TrackerCommandError (has .tracker_error and .reason)."""
 
     def __init__(self, tracker_error: int | None, reason: str, detail: str = "") -> None:
