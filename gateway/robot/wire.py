@@ -11,12 +11,13 @@ import math
 from dataclasses import dataclass
 
 from gateway.robot.pose import KukaPose
+from protocol.errors import ProtocolError
 
 #: Statuses a robot report can carry.
 REPORT_STATUSES = ("reached", "touched", "probe_timeout", "collision", "aborted", "rejected")
 
 
-class RobotWireError(ValueError):
+class RobotWireError(ProtocolError):
     """A robot report is malformed."""
 
 
