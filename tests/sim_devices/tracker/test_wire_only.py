@@ -12,12 +12,13 @@ ALLOWED = ("runtime.clock", "runtime.statetable", "runtime.transport", "runtime.
 
 
 def gateway_imports(path: Path) -> set[str]:
+    """The gateway and shared-runtime modules a file imports (the shared runtime moved out of gateway/)."""
     names: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "gateway":
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] in ("gateway", "runtime"):
             names.add(node.module)
         elif isinstance(node, ast.Import):
-            names.update(a.name for a in node.names if a.name.split(".")[0] == "gateway")
+            names.update(a.name for a in node.names if a.name.split(".")[0] in ("gateway", "runtime"))
     return names
 
 
