@@ -63,7 +63,7 @@ from gateway.tracker.client import master_transport
 from protocol.io_lines import CONFIRMED_GO, Line
 from protocol.stationary import stationary_mode
 from protocol.transforms import from_kuka, rotate, to_kuka
-from runtime.clock import RealClock
+from runtime.clock import Clock
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from sim_devices.robot.robot import SimRobot
 from sim_devices.tracker import SimTracker
@@ -230,7 +230,7 @@ def _simulators(zport: int, mport: int, origin: float, conn) -> None:
     execution spans (perf_counter = CLOCK_MONOTONIC, the same in both processes) at the end."""
 
     async def main() -> None:
-        clock = RealClock(origin)
+        clock = Clock(origin)
         sim = build_sim_cell("default", clock, ZenohEndpoints(connect=(loopback(zport),)), modbus=("127.0.0.1", mport))
         sim.robot.motion_time_scale = 0.0
         sim.robot.input_poll_period = 0.001
@@ -279,7 +279,7 @@ class Chunk:
 async def run_benchmark(n_points: int, rounds: int) -> dict[str, Any]:
     """Run the plan in every variant on one cell, interleaved in `rounds` chunks so that the
     load of the machine hits all variants alike; gateway figures beside the device figures."""
-    clock = RealClock()
+    clock = Clock()
     world = World(load_world("default"))
     zport, mport = _free_port(), _free_port()
     gateway_session = open_session(ZenohEndpoints(listen=(loopback(zport),)))

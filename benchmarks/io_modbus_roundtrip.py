@@ -26,7 +26,7 @@ from pymodbus.client import AsyncModbusTcpClient
 from gateway.io.modbus_remote import ModbusRemoteIO
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from protocol.io_lines import Line
-from runtime.clock import RealClock
+from runtime.clock import Clock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.modbus_module import ModbusIOModule
 
@@ -44,7 +44,7 @@ def _summary(samples_s: list[float]) -> dict[str, float]:
 
 
 async def main(n: int) -> dict:
-    clock = RealClock()
+    clock = Clock()
     ai = AutomationInterface(clock)
     port = _free_port()
     module = ModbusIOModule(ai, "127.0.0.1", port)

@@ -70,10 +70,10 @@ class _HoldAction:
 
 def _gateway_server(port: int, ready) -> None:
     from gateway.cell import build_cell, parse_config
-    from runtime.clock import RealClock
+    from runtime.clock import Clock
 
     async def main() -> None:
-        cell = build_cell(parse_config(f"[plc]\nport = {port}\n[tracker]\nkind = 'none'\n"), RealClock())
+        cell = build_cell(parse_config(f"[plc]\nport = {port}\n[tracker]\nkind = 'none'\n"), Clock())
         cell.registry.register(_HoldAction(cell.clock))
         async with cell:
             ready.set()

@@ -13,7 +13,7 @@ K = rate / 1000 with the wall cap off, so the simulator still runs its 1 kHz cel
 frames per second) by a run of the sweep that lost no frame. Prints one JSON document, then one
 human-readable line per mode.
 
-    python benchmarks/tracker_stream.py [--frames 5000] [--rates 1000,2000,4000,8000,16000]
+    python benchmarks/tracker_stream.py [--frames 5000] [--rates 1000,500,250]
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import zenoh
 
 from gateway.tracker.cyclic import CyclicConsumer
-from runtime.clock import Clock, RealClock, make_clock
+from runtime.clock import Clock
 from runtime.transport.keys import tracker_pdo_keys
 from runtime.transport.zenoh_link import ZenohFrameTransport
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
@@ -46,10 +46,10 @@ DEVICE_MAX_HZ = 1000.0
 
 
 def scale_for(rate_hz: float) -> tuple[float, float]:
-    """(time scale K, cell-time rate) that give `rate_hz` frames per wall second."""
-    if rate_hz <= DEVICE_MAX_HZ:
-        return 1.0, rate_hz
-    return rate_hz / DEVICE_MAX_HZ, DEVICE_MAX_HZ
+    """(1, wall rate): the processes share wall time (cell time does not span processes)."""
+    if rate_hz > DEVICE_MAX_HZ:
+        raise SystemExit(f"--rate {rate_hz:g}: the simulated AT960 streams at most {DEVICE_MAX_HZ:g} Hz")
+    return 1.0, rate_hz
 
 
 # ---- child: publishers ---------------------------------------------------------------------------
@@ -61,13 +61,13 @@ def _congestion(args: argparse.Namespace) -> zenoh.CongestionControl:
 
 async def _wait_matching(session: zenoh.Session, key: str, clock: Clock) -> None:
     probe = session.declare_publisher(key)
-    end = clock.now() + clock.to_cell(10.0)
+    end = clock.now() + 10.0
     while not probe.matching_status.matching:
         if clock.now() > end:
             raise SystemExit("no subscriber matched within 10 s")
-        await clock.sleep(clock.to_cell(0.01))
+        await clock.sleep(0.01)
     probe.undeclare()
-    await clock.sleep(clock.to_cell(0.2))  # let the route settle before the first counted frame
+    await clock.sleep(0.2)  # let the route settle before the first counted frame
 
 
 async def publish_tracker(args: argparse.Namespace) -> dict[str, Any]:
@@ -77,8 +77,8 @@ async def publish_tracker(args: argparse.Namespace) -> dict[str, Any]:
     from sim_devices.tracker import FixedTarget, SimTracker
     from sim_devices.tracker.zenoh_link import sim_tracker_transport
 
-    k, cell_rate = scale_for(args.rate)
-    clock = make_clock(k, args.origin)
+    _, cell_rate = scale_for(args.rate)
+    clock = Clock(args.origin)
     session = open_session(ZenohEndpoints(connect=(loopback(args.port),)))
     try:
         keys = tracker_pdo_keys(args.prefix, "1")
@@ -90,18 +90,18 @@ async def publish_tracker(args: argparse.Namespace) -> dict[str, Any]:
         t0 = time.monotonic()
         sim.start()
         while sim.frames_published < args.frames:
-            await clock.sleep(clock.to_cell(0.002))
+            await clock.sleep(0.002)
         t1 = time.monotonic()
         await sim.stop()
-        await clock.sleep(clock.to_cell(0.2))  # let the last samples leave before closing
+        await clock.sleep(0.2)  # let the last samples leave before closing
         return {"published": sim.frames_published, "wall_s": t1 - t0}
     finally:
         session.close()
 
 
 async def publish_bare(args: argparse.Namespace) -> dict[str, Any]:
-    k, cell_rate = scale_for(args.rate)
-    clock = make_clock(k, args.origin)
+    _, cell_rate = scale_for(args.rate)
+    clock = Clock(args.origin)
     session = open_session(ZenohEndpoints(connect=(loopback(args.port),)))
     try:
         key = f"{args.prefix}/bare"
@@ -121,7 +121,7 @@ async def publish_bare(args: argparse.Namespace) -> dict[str, Any]:
                 next_tick = now
             await clock.sleep_until(next_tick)
         t1 = time.monotonic()
-        await clock.sleep(clock.to_cell(0.2))  # let the last samples leave before closing
+        await clock.sleep(0.2)  # let the last samples leave before closing
         pub.undeclare()
         return {"published": args.frames, "wall_s": t1 - t0}
     finally:
@@ -141,8 +141,8 @@ def _stats(latencies_s: list[float]) -> dict[str, float | None]:
 
 async def run_one(session: zenoh.Session, port: int, mode: str, rate: float, frames: int, origin: float,
                   run_id: int, congestion: str) -> dict[str, Any]:
-    k, _ = scale_for(rate)
-    clock = make_clock(k, origin)
+    scale_for(rate)
+    clock = Clock(origin)
     prefix = f"bench/r{run_id}"
     latencies: list[float] = []
     handover: list[float] = []
@@ -155,7 +155,7 @@ async def run_one(session: zenoh.Session, port: int, mode: str, rate: float, fra
 
         def on_frame(frame, m) -> None:
             if frame.timestamp:
-                latencies.append(clock.to_wall(clock.now() - frame.timestamp * 1e-9))
+                latencies.append(clock.now() - frame.timestamp * 1e-9)
 
         consumer.frame_listeners.append(on_frame)
         transport = ZenohFrameTransport(session, keys.pdo_out, keys.pdo_in)
@@ -164,12 +164,12 @@ async def run_one(session: zenoh.Session, port: int, mode: str, rate: float, fra
         loop = asyncio.get_running_loop()
 
         def on_loop(stamp: int) -> None:
-            handover.append(clock.to_wall(clock.now() - stamp * 1e-9))
+            handover.append(clock.now() - stamp * 1e-9)
 
         def on_sample(sample: zenoh.Sample) -> None:
             nonlocal received
             stamp = _STAMP.unpack_from(sample.payload.to_bytes(), STAMP_OFFSET)[0]
-            latencies.append(clock.to_wall(clock.now() - stamp * 1e-9))
+            latencies.append(clock.now() - stamp * 1e-9)
             received += 1
             seqs.append(struct.unpack_from("<I", sample.payload.to_bytes(), 0)[0])
             loop.call_soon_threadsafe(on_loop, stamp)
@@ -183,7 +183,7 @@ async def run_one(session: zenoh.Session, port: int, mode: str, rate: float, fra
     if proc.returncode != 0:
         raise SystemExit(f"publisher ({mode} at {rate:g} Hz) failed with exit code {proc.returncode}")
     report = json.loads(out.decode().strip().splitlines()[-1])
-    await RealClock().sleep(0.3)  # drain what is still in flight
+    await Clock().sleep(0.3)  # drain what is still in flight
     if transport is not None:
         transport.close()
         received = consumer.frames
@@ -257,7 +257,7 @@ def _human(doc: dict[str, Any]) -> str:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=5000)
-    parser.add_argument("--rates", default="1000,2000,4000,8000,16000",
+    parser.add_argument("--rates", default="1000,500,250",
                         help="comma-separated wall rates (Hz); the first is the headline rate")
     parser.add_argument("--congestion", choices=["drop", "block"], default="block",
                         help="congestion control of the cyclic stream, for both publishers (default: block)")

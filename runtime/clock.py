@@ -215,7 +215,7 @@ class Clock:
 
     async def sleep_until(self, cell_time: float) -> None:
         """Sleep until the cell time reaches `cell_time` (returns at once if it has)."""
-        await asyncio.sleep(max(0.0, cell_time - self.now()))
+        await self.sleep(cell_time - self.now())
 
     def timeout(self, cell_seconds: float | None) -> asyncio.Timeout:
         """``async with clock.timeout(s):`` raises TimeoutError after s cell seconds."""

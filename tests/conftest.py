@@ -1,12 +1,20 @@
-"""Fixtures shared by the whole suite."""
+"""Fixtures shared by the whole suite.
+
+Every asyncio test runs on a `runtime.clock.VirtualTimeLoop`: cell time advances only when the
+loop is quiescent, so a 5 s measurement takes no wall time and a busy machine cannot make a
+cell-time timeout fire early. Tests marked ``wall_clock`` (outside processes, threads the cell
+clock does not count) run on an ordinary loop in wall time.
+"""
 
 from __future__ import annotations
 
+import asyncio
 import socket
+from collections.abc import Callable, Mapping
 
 import pytest
 
-from runtime.clock import ScaledClock
+from runtime.clock import Clock, VirtualTimeLoop
 
 
 def free_tcp_port() -> int:
@@ -16,6 +24,20 @@ def free_tcp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line("markers", "wall_clock: run on an ordinary asyncio loop (wall time), not in cell time")
+
+
+LoopFactory = Callable[[], asyncio.AbstractEventLoop]
+
+
+def pytest_asyncio_loop_factories(config: pytest.Config, item: pytest.Item) -> Mapping[str, LoopFactory]:
+    """Cell time for every asyncio test, wall time for those marked wall_clock."""
+    if item.get_closest_marker("wall_clock") is not None:
+        return {"wall": asyncio.new_event_loop}
+    return {"cell": VirtualTimeLoop}
+
+
 @pytest.fixture
 def tcp_port() -> int:
     """A free loopback TCP port."""
@@ -23,6 +45,6 @@ def tcp_port() -> int:
 
 
 @pytest.fixture
-def fast_clock() -> ScaledClock:
-    """Cell time running 50x faster than the wall clock."""
-    return ScaledClock(50.0)
+def fast_clock() -> Clock:
+    """The cell clock (virtual time on the test's loop)."""
+    return Clock()

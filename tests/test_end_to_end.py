@@ -187,9 +187,9 @@ async def test_killed_gateway_keeps_every_committed_point_and_marks_the_run_abor
     db = tmp_path / "gateway.sqlite3"
     proc = _start_gateway(config)
     try:
-        from runtime.clock import ScaledClock
+        from runtime.clock import Clock
 
-        plc = SimLinePlc("127.0.0.1", port, clock=ScaledClock(50.0))
+        plc = SimLinePlc("127.0.0.1", port, clock=Clock())
         plc.ready_timeout_s = 120.0
         async with plc:
             assert (await plc.run_cycle(10)).done

@@ -81,10 +81,11 @@ class AutomationInterface:
         # Wakes when the heartbeat would be silent for `watchdog_silence` (a toggle moves that on).
         while True:
             self._check_watchdog()
-            if self._last_toggle is None:
+            deadline = None if self._last_toggle is None else self._last_toggle + self.watchdog_silence + 1e-6
+            if deadline is None or deadline <= self.clock.now():  # silent already: a toggle wakes nothing here
                 await self.clock.sleep(self.watchdog_silence)
             else:
-                await self.clock.sleep_until(self._last_toggle + self.watchdog_silence + 1e-6)
+                await self.clock.sleep_until(deadline)
 
     def _check_watchdog(self) -> None:
         silent = self._last_toggle is None or self.clock.now() - self._last_toggle > self.watchdog_silence

@@ -7,7 +7,7 @@ from pymodbus.client import AsyncModbusTcpClient
 
 from gateway.cell import build_cell, default_config_text, load_config, parse_config
 from protocol.registers import WordOrder
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.errors import ConfigError
 from tests.conftest import free_tcp_port
 
@@ -55,7 +55,7 @@ def test_config_file_and_missing_file(tmp_path):
 async def test_cell_starts_serves_and_stops():
     port = free_tcp_port()
     config = parse_config(f"[plc]\nport = {port}\n[tracker]\nkind = 'none'\n")
-    cell = build_cell(config, ScaledClock(50.0))
+    cell = build_cell(config, Clock())
     async with cell:
         c = AsyncModbusTcpClient("127.0.0.1", port=port, timeout=2, retries=0)
         assert await c.connect()
@@ -69,8 +69,8 @@ async def test_a_busy_port_is_a_transport_error_and_nothing_stays_running():
 
     port = free_tcp_port()
     config = parse_config(f"[plc]\nport = {port}\n[tracker]\nkind = 'none'\n")
-    async with build_cell(config, ScaledClock(50.0)):
-        second = build_cell(config, ScaledClock(50.0))
+    async with build_cell(config, Clock()):
+        second = build_cell(config, Clock())
         with pytest.raises(TransportError, match=f"127.0.0.1:{port}"):
             await second.start()
         assert not second._started

@@ -53,7 +53,7 @@ async def test_up_with_a_bad_config_exits_with_a_one_line_error(tmp_path):
 
 
 async def test_up_with_the_simulated_tracker_serves_a_stationary_measurement(tmp_path):
-    from runtime.clock import ScaledClock
+    from runtime.clock import Clock
     from sim_devices.line_plc import SimLinePlc
 
     cfg = tmp_path / "cell.toml"
@@ -71,7 +71,7 @@ target_position_mm = [1500.0, 1800.0, 700.0]
     try:
         line = (await asyncio.wait_for(proc.stdout.readline(), 20)).decode()
         assert "tracker simulated" in line
-        plc = SimLinePlc(port=port, clock=ScaledClock(20.0))
+        plc = SimLinePlc(port=port, clock=Clock())
         plc.ready_timeout_s = 60.0
         await plc.connect()
         out = await plc.run_action(2, {"StationaryMode": 0}, ("measurement",))

@@ -21,7 +21,7 @@ from gateway.cycles.orchestrator import (
     TrackerSample,
 )
 from gateway.storage import Store
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.errors import GatewayError
 
 
@@ -68,7 +68,7 @@ def store(tmp_path):
 def make(store, robot, tracker, retries=1):
     run_id = store.start_run("inspection")
     states = []
-    orch = CycleOrchestrator(robot, tracker, store, ScaledClock(50), run_id, tip_in_tmac=np.array([0, 0, 10.0]),
+    orch = CycleOrchestrator(robot, tracker, store, Clock(), run_id, tip_in_tmac=np.array([0, 0, 10.0]),
                              retries=retries, on_progress=lambda p: states.append(p.state))
     return orch, run_id, states
 

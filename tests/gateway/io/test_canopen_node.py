@@ -8,7 +8,7 @@ import itertools
 from gateway.io.canopen_node import CanopenIONode
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from protocol.io_lines import Line
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.canopen_node import SimCanopenIONode
 from tests.gateway.io.waits import until
@@ -17,7 +17,7 @@ _channels = itertools.count()
 NODE_ID = 0x21
 
 
-async def _cell(clock: ScaledClock):
+async def _cell(clock: Clock):
     channel = f"io-test-{next(_channels)}"
     ai = AutomationInterface(clock)
     device = SimCanopenIONode(ai, clock, NODE_ID, channel)
@@ -38,7 +38,7 @@ async def _teardown(ai, device, io, supervisor):
 
 
 async def test_nmt_start_sdo_pdo_and_heartbeat():
-    clock = ScaledClock(10)
+    clock = Clock()
     ai, device, io, supervisor = await _cell(clock)
     try:
         await until(lambda: supervisor.ready, clock)
@@ -69,7 +69,7 @@ async def test_nmt_start_sdo_pdo_and_heartbeat():
 
 
 async def test_node_that_stops_its_heartbeat_is_lost_then_recovered():
-    clock = ScaledClock(10)
+    clock = Clock()
     ai, device, io, supervisor = await _cell(clock)
     reasons = []
     supervisor.on_fault(reasons.append)

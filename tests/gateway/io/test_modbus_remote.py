@@ -5,14 +5,14 @@ from __future__ import annotations
 from gateway.io.modbus_remote import ModbusRemoteIO
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from protocol.io_lines import Line
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.automation_interface.modbus_module import ModbusIOModule
 from tests.conftest import free_tcp_port
 from tests.gateway.io.waits import until
 
 
-async def _cell(clock: ScaledClock):
+async def _cell(clock: Clock):
     ai = AutomationInterface(clock)
     port = free_tcp_port()
     module = ModbusIOModule(ai, "127.0.0.1", port)
@@ -33,7 +33,7 @@ async def _teardown(ai, module, io, supervisor):
 
 
 async def test_lines_edges_and_outputs_over_modbus():
-    clock = ScaledClock(20)
+    clock = Clock()
     ai, module, io, supervisor = await _cell(clock)
     try:
         await until(lambda: supervisor.ready, clock)
@@ -55,7 +55,7 @@ async def test_lines_edges_and_outputs_over_modbus():
 
 
 async def test_module_that_stops_answering_takes_link_down_and_needs_reset():
-    clock = ScaledClock(20)
+    clock = Clock()
     ai, module, io, supervisor = await _cell(clock)
     reasons = []
     supervisor.on_fault(reasons.append)
@@ -79,7 +79,7 @@ async def test_module_that_stops_answering_takes_link_down_and_needs_reset():
 
 
 async def test_watchdog_falls_when_gateway_heartbeat_stops():
-    clock = ScaledClock(20)
+    clock = Clock()
     ai, module, io, supervisor = await _cell(clock)
     try:
         await until(lambda: supervisor.ready, clock)

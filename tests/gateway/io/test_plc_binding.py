@@ -11,11 +11,11 @@ from gateway.plc.handshake import Handshake
 from gateway.plc.image import RegisterImage
 from gateway.plc.register_map import CellStatus
 from protocol.io_lines import Line
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 
 
 async def test_robot_ready_follows_supervisor_until_reset():
-    clock = ScaledClock(50)
+    clock = Clock()
     module = VirtualIOModule()
     io = VirtualDigitalIO(clock, module)
     supervisor = AutomationInterfaceSupervisor(io, clock)

@@ -11,12 +11,12 @@ from gateway.io.factory import IOConfig, build_digital_io
 from gateway.io.supervisor import SUPERVISOR_TABLE, AutomationInterfaceSupervisor
 from gateway.io.virtual import VirtualDigitalIO, VirtualIOModule
 from protocol.io_lines import Line, output_bit
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.errors import ConfigError
 
 
 async def _started():
-    clock = ScaledClock(50)
+    clock = Clock()
     module = VirtualIOModule()
     io = VirtualDigitalIO(clock, module)
     supervisor = AutomationInterfaceSupervisor(io, clock)
@@ -102,7 +102,7 @@ async def test_heartbeat_toggles_and_waits_time_out():
 
 
 def test_backend_factory_and_config_errors():
-    clock = ScaledClock(50)
+    clock = Clock()
     assert type(build_digital_io(IOConfig(backend="virtual"), clock)).__name__ == "VirtualDigitalIO"
     assert build_digital_io(IOConfig.from_dict({"backend": "modbus", "port": 1502}), clock).port == 1502
     node = build_digital_io(IOConfig.from_dict({"backend": "canopen", "channel": "x", "interface": "virtual"}), clock)

@@ -18,7 +18,7 @@ from gateway.plc.tracker_actions import tracker_actions
 from gateway.plc.tracker_watch import TrackerLinkWatch
 from protocol.registers import WordOrder
 from protocol.tracker_frames import TrackerMeasurement
-from runtime.clock import Clock, ScaledClock
+from runtime.clock import Clock
 from runtime.errors import GatewayError
 from tests.conftest import free_tcp_port
 
@@ -108,7 +108,7 @@ def link_config(port: int, word_order: WordOrder = WordOrder.ABCD, unit_id: int 
 async def running_cell(clock: Clock | None = None, word_order: WordOrder = WordOrder.ABCD,
                        tracker: BenchTracker | None = None, actions=(), unit_id: int = 1) -> AsyncIterator:
     """Start a cell (PLC link, optional bench tracker with actions 1-4 and its link watch)."""
-    clock = clock or ScaledClock(50.0)
+    clock = clock or Clock()
     cell = build_cell(link_config(free_tcp_port(), word_order, unit_id), clock)
     for action in actions:
         cell.registry.register(action)

@@ -13,7 +13,7 @@ from gateway.cell import build_cell, parse_config
 from gateway.plc.register_map import CellStatus, ErrorID
 from protocol.rotation import kuka_abc_to_matrix, matrix_to_quaternion
 from protocol.spherical import cartesian_to_spherical
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from sim_devices.line_plc import SimLinePlc
 from tests.conftest import free_tcp_port
 
@@ -42,7 +42,7 @@ target_abc_deg = {list(TARGET_ABC)}
 
 @pytest.fixture
 async def cell(request):
-    clock = ScaledClock(20.0)
+    clock = Clock()
     prefix = "plc" + request.node.name.replace("[", "_").replace("]", "").replace("-", "_")
     cell = build_cell(parse_config(cell_config(prefix), "test"), clock)
     async with cell:

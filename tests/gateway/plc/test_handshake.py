@@ -12,7 +12,7 @@ from gateway.plc.events import EventLog
 from gateway.plc.handshake import HANDSHAKE_TABLE, Handshake
 from gateway.plc.image import RegisterImage
 from gateway.plc.register_map import CellStatus, ErrorID
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from tests.gateway.plc.helpers import SleepAction
 
 STATUS = ("RobotReady", "Busy", "Done", "Error")
@@ -142,7 +142,7 @@ async def test_timeout_or_crash_latches_a_fault_until_fault_reset(fast_clock, ki
 
 
 async def test_heartbeat_increments_once_per_period():
-    clock = ScaledClock(10.0)  # 50 ms of wall time per beat: a loaded CI machine stays well inside the band
+    clock = Clock()  # 50 ms of wall time per beat: a loaded CI machine stays well inside the band
     image, hs = make(clock)
     hs.heartbeat_period_s = 0.5
     await hs.start()

@@ -16,7 +16,7 @@ from typing import ClassVar
 import numpy as np
 import pytest
 
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from tests.gateway.plc.helpers import BenchTracker, running_cell
 
 _VALUE = re.compile(r"^\[(\d+)\]:\s+(\S+)", re.MULTILINE)
@@ -54,7 +54,7 @@ class Mbpoll:
 
 
 async def test_mbpoll_drives_a_stationary_measurement(regmap):
-    clock = ScaledClock(10.0)  # a precise measurement (5 s) takes 0.5 s: long enough to see Busy from a new process
+    clock = Clock()  # a precise measurement (5 s) takes 0.5 s: long enough to see Busy from a new process
     tracker = BenchTracker(clock)
     async with running_cell(clock, tracker=tracker) as cell:
         mb = Mbpoll(cell.config.plc.port)
@@ -84,7 +84,7 @@ async def test_mbpoll_drives_a_stationary_measurement(regmap):
 
 
 async def test_mbpoll_sees_exception_2_on_a_read_only_write(regmap):
-    clock = ScaledClock(50.0)
+    clock = Clock()
     async with running_cell(clock) as cell:
         exe = shutil.which("mbpoll")
         assert exe, "mbpoll is not installed: run .ci/run or `apt-get install mbpoll`"

@@ -11,13 +11,13 @@ from pymodbus.client import AsyncModbusTcpClient
 
 from gateway.plc.register_map import CellStatus, ErrorID
 from protocol.registers import WordOrder, decode_value, encode_value
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from tests.gateway.plc.helpers import SleepAction, running_cell
 
 
 @pytest.fixture
 def clock():
-    return ScaledClock(50.0)
+    return Clock()
 
 
 async def client_for(cell) -> AsyncModbusTcpClient:

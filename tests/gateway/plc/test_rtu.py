@@ -14,7 +14,7 @@ from pymodbus.framer import FramerType
 
 from gateway.cell import RtuConfig, build_cell
 from gateway.plc.register_map import ErrorID
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from tests.conftest import free_tcp_port
 from tests.gateway.plc.helpers import SleepAction, link_config
 
@@ -40,7 +40,7 @@ async def pty_pair(tmp_path):
 
 async def test_full_action_and_refusals_over_rtu(pty_pair):
     gateway_tty, plc_tty = pty_pair
-    clock = ScaledClock(50.0)
+    clock = Clock()
     config = link_config(free_tcp_port())
     # Linux ptys reject parity settings (EINVAL), so the test line runs 8N1.
     config = dataclasses.replace(config, plc=dataclasses.replace(

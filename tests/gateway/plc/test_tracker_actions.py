@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from gateway.plc.register_map import CellStatus, ErrorID
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from sim_devices.line_plc import SimLinePlc
 from tests.gateway.plc.helpers import BenchTracker, BenchTrackerError, running_cell
 
 
 @pytest.fixture
 def clock():
-    return ScaledClock(50.0)
+    return Clock()
 
 
 def f32(x: float) -> float:

@@ -11,7 +11,7 @@ import numpy as np
 from gateway.io.factory import IOConfig
 from gateway.robot.factory import RobotSide, build_robot_side
 from gateway.robot.pose import KukaPose
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from sim_devices.world.cell import SimCell, build_sim_cell
 from tests.conftest import free_tcp_port
@@ -23,7 +23,7 @@ DOWN = (180.0, 0.0, 0.0)
 
 @dataclass
 class Cell:
-    clock: ScaledClock
+    clock: Clock
     sim: SimCell
     gateway: RobotSide
 
@@ -37,7 +37,7 @@ class Cell:
 
 @contextlib.asynccontextmanager
 async def running_cell(factor: float = 10.0, world: str = "default") -> AsyncIterator[Cell]:
-    clock = ScaledClock(factor)
+    clock = Clock()
     zport, mport = free_tcp_port(), free_tcp_port()
     gateway_session = open_session(ZenohEndpoints(listen=(loopback(zport),)))
     sim = build_sim_cell(world, clock, ZenohEndpoints(connect=(loopback(zport),)), modbus=("127.0.0.1", mport))

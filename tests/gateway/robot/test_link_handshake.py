@@ -13,7 +13,7 @@ from gateway.io.supervisor import AutomationInterfaceSupervisor
 from gateway.io.virtual import VirtualDigitalIO, VirtualIOModule
 from gateway.robot import KukaPose, RobotLink, RobotLinkError
 from protocol.io_lines import Line
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from tests.conftest import free_tcp_port
 from tests.gateway.io.waits import until
@@ -42,7 +42,7 @@ class FakeRobotSide:
 
 @pytest.fixture
 async def rig():
-    clock = ScaledClock(50)
+    clock = Clock()
     port = free_tcp_port()
     gw_session = open_session(ZenohEndpoints(listen=(loopback(port),)))
     robot_session = open_session(ZenohEndpoints(connect=(loopback(port),)))

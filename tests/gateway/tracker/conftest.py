@@ -9,7 +9,7 @@ import pytest
 from gateway.tracker import TrackerClient, TrackerLinkConfig
 from protocol.profile import DEFAULT_PROFILE
 from protocol.tracker_frames import CommandResponse, InputFrame, OutputFrame
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.transport import VirtualBus, tracker_pdo_keys
 
 P = DEFAULT_PROFILE
@@ -67,10 +67,10 @@ def robust_config(**overrides) -> TrackerLinkConfig:
 
 
 @pytest.fixture
-def clock() -> ScaledClock:
+def clock() -> Clock:
     """10x: the shortest timeout used with crafted frames (1 s cell) is 100 ms of wall time, far
     above the setup steps between frames even on a loaded machine."""
-    return ScaledClock(10.0)
+    return Clock()
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ from gateway.tracker import FailureReason, TrackerClient, TrackerCommandError
 from protocol.rotation import kuka_abc_to_matrix
 from protocol.spherical import cartesian_to_spherical
 from protocol.transforms import make_transform
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.transport import VirtualBus, tracker_pdo_keys
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 from tests.gateway.tracker.conftest import robust_config
@@ -24,7 +24,7 @@ SCALE = 20.0
 @pytest.fixture
 async def cell():
     """(client, sim, bus, keys) in scaled time 20x, frames capped at 500 Hz wall, noise off."""
-    clock = ScaledClock(SCALE)
+    clock = Clock()
     bus = VirtualBus()
     keys = tracker_pdo_keys("cell", "1")
     sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off())
@@ -105,7 +105,7 @@ async def test_abort_while_processing_and_next_command_works(cell):
 
 
 async def test_job_ids_follow_the_slave_across_the_wrap():
-    clock = ScaledClock(SCALE)
+    clock = Clock()
     bus = VirtualBus()
     keys = tracker_pdo_keys("cell", "wrap")
     sim = SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC), noise=NoiseModel.off(),
@@ -189,7 +189,7 @@ async def test_power_cycle_reinitializes(cell):
 
 
 async def test_noisy_cyclic_samples_scatter_as_modelled():
-    clock = ScaledClock(SCALE)
+    clock = Clock()
     bus = VirtualBus()
     keys = tracker_pdo_keys("cell", "noisy")
     noise = NoiseModel(seed=11)

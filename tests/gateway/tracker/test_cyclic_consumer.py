@@ -9,7 +9,7 @@ import pytest
 from gateway.tracker import FailureReason, TrackerCommandError
 from gateway.tracker.cyclic import CYCLIC_LINK_TABLE, CyclicConsumer
 from protocol.tracker_frames import CommandResponse, InputFrame
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from tests.gateway.tracker.conftest import CMD, STATUS, VALID
 
 
@@ -21,7 +21,7 @@ def frame(valid: bool = True, distance: float = 2.0, response: CommandResponse |
 
 
 def test_counts_valid_invalid_malformed():
-    c = CyclicConsumer(ScaledClock(10.0))
+    c = CyclicConsumer(Clock())
     c.on_payload(frame())
     c.on_payload(frame(valid=False))
     c.on_payload(b"\x00" * 87)
@@ -35,7 +35,7 @@ def test_counts_valid_invalid_malformed():
 
 
 def test_invalid_sample_does_not_replace_latest_valid():
-    c = CyclicConsumer(ScaledClock(10.0))
+    c = CyclicConsumer(Clock())
     c.on_payload(frame(distance=2.5))
     c.on_payload(frame(valid=False, distance=9.0))
     assert c.latest_valid().position_mm[0] == pytest.approx(2500.0)
@@ -43,14 +43,14 @@ def test_invalid_sample_does_not_replace_latest_valid():
 
 
 def test_bad_quaternion_makes_the_sample_invalid():
-    c = CyclicConsumer(ScaledClock(10.0))
+    c = CyclicConsumer(Clock())
     bad = InputFrame(**dict(VALID, quaternion=(0.9, 0.0, 0.0, 0.0)), timestamp=1).encode()
     c.on_payload(bad)
     assert (c.valid, c.invalid) == (0, 1) and c.latest_valid() is None
 
 
 def test_held_stationary_result_is_not_a_cyclic_sample():
-    c = CyclicConsumer(ScaledClock(10.0))
+    c = CyclicConsumer(Clock())
     c.on_payload(frame(distance=2.0))
     held = CommandResponse(0x11, CMD["STATIONARY_MEASUREMENT"], STATUS["COMPLETED"], 2)
     c.on_payload(frame(distance=5.0, response=held))
@@ -59,7 +59,7 @@ def test_held_stationary_result_is_not_a_cyclic_sample():
 
 
 def test_samples_carry_receive_cell_time():
-    clock = ScaledClock(10.0)
+    clock = Clock()
     c = CyclicConsumer(clock)
     before = clock.now()
     c.on_payload(frame())
@@ -67,7 +67,7 @@ def test_samples_carry_receive_cell_time():
 
 
 async def test_next_valid_waits_for_the_next_valid_sample():
-    c = CyclicConsumer(ScaledClock(10.0))
+    c = CyclicConsumer(Clock())
     c.on_payload(frame(distance=1.0))
     waiter = asyncio.create_task(c.next_valid(10.0))
     await asyncio.sleep(0)
@@ -80,14 +80,14 @@ async def test_next_valid_waits_for_the_next_valid_sample():
 
 
 async def test_next_valid_times_out():
-    c = CyclicConsumer(ScaledClock(100.0))
+    c = CyclicConsumer(Clock())
     with pytest.raises(TrackerCommandError) as info:
         await c.next_valid(0.5)
     assert info.value.reason is FailureReason.LINK_OFFLINE
 
 
 async def test_offline_after_silence_and_back_online():
-    clock = ScaledClock(100.0)
+    clock = Clock()
     c = CyclicConsumer(clock, offline_timeout_s=0.5)
     changes: list[bool] = []
     c.link_listeners.append(changes.append)
@@ -108,7 +108,7 @@ async def test_offline_after_silence_and_back_online():
 
 
 async def test_steady_frames_keep_the_link_online():
-    clock = ScaledClock(100.0)
+    clock = Clock()
     c = CyclicConsumer(clock, offline_timeout_s=0.5)
     c.start()
     try:

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from gateway.tracker import TrackerClient
 from protocol.tracker_frames import INPUT_FRAME_SIZE
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.transport import VirtualBus, tracker_pdo_keys
 from tests.gateway.tracker.conftest import quick_config
 
@@ -23,7 +23,7 @@ def test_master_and_consumer_survive_random_input_frames(frames):
     async def run() -> None:
         bus = VirtualBus()
         keys = tracker_pdo_keys("fuzz", "m")
-        client = TrackerClient(bus.transport(*keys.master()), ScaledClock(100.0), quick_config())
+        client = TrackerClient(bus.transport(*keys.master()), Clock(), quick_config())
         client.start()
         try:
             for f in frames:

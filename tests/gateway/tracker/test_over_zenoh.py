@@ -11,11 +11,11 @@ from gateway.tracker import FailureReason, TrackerCommandError, open_tracker_cli
 from protocol.rotation import kuka_abc_to_matrix
 from protocol.spherical import cartesian_to_spherical
 from protocol.transforms import make_transform
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
 from tests.gateway.tracker.conftest import robust_config
-from tests.gateway.transport.zenoh_helpers import session_pair
+from tests.runtime.transport.zenoh_helpers import session_pair
 
 T_TRACKER_TMAC = make_transform(kuka_abc_to_matrix(45.0, 5.0, -170.0), [1200.0, 2500.0, -300.0])
 
@@ -32,7 +32,7 @@ def sessions():
 async def zcell(sessions, request):
     sim_session, gateway_session = sessions
     prefix = f"test/{request.node.name.replace('[', '_').replace(']', '')}"
-    clock = ScaledClock(20.0)
+    clock = Clock()
     sim = SimTracker(sim_tracker_transport(sim_session, prefix, "1"), clock, FixedTarget(T_TRACKER_TMAC),
                      noise=NoiseModel.off())
     config = robust_config(key_prefix=prefix)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.gateway.transport.zenoh_helpers import session_pair
+from tests.runtime.transport.zenoh_helpers import session_pair
 
 
 @pytest.fixture(scope="module")

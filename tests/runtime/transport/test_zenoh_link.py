@@ -8,7 +8,7 @@ import threading
 import zenoh
 
 from gateway.tracker import TrackerLinkConfig, master_transport
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.transport.zenoh_link import ZenohFrameTransport
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
 
@@ -23,7 +23,7 @@ async def wait_for(predicate, clock, limit_s=5.0):
 
 async def test_frames_arrive_byte_exact_in_order_on_the_loop_thread(zenoh_pair):
     a, b = zenoh_pair
-    clock = ScaledClock(1.0)
+    clock = Clock()
     got: list[tuple[bytes, int]] = []
     left = ZenohFrameTransport(a, "t/zl/ab", "t/zl/ba")
     right = ZenohFrameTransport(b, "t/zl/ba", "t/zl/ab")
@@ -45,7 +45,7 @@ async def test_frames_arrive_byte_exact_in_order_on_the_loop_thread(zenoh_pair):
 
 async def test_both_directions_and_close(zenoh_pair):
     a, b = zenoh_pair
-    clock = ScaledClock(1.0)
+    clock = Clock()
     up: list[bytes] = []
     down: list[bytes] = []
     left = ZenohFrameTransport(a, "t/zl2/ab", "t/zl2/ba")
@@ -68,7 +68,7 @@ async def test_both_directions_and_close(zenoh_pair):
 async def test_requests_and_cyclic_stream_use_block_unless_told(zenoh_pair):
     """Requests are never dropped (BLOCK); the cyclic stream is BLOCK by default, DROP on request."""
     a, b = zenoh_pair
-    clock = ScaledClock(1.0)
+    clock = Clock()
     config = TrackerLinkConfig(key_prefix="t/cc")
     seen: dict[str, zenoh.CongestionControl] = {}
     subs = [b.declare_subscriber(k, lambda s: seen.__setitem__(str(s.key_expr), s.congestion_control))
@@ -102,11 +102,13 @@ async def test_callback_after_loop_closed_is_ignored(zenoh_pair):
     a, _ = zenoh_pair
     t = ZenohFrameTransport(a, "t/zl3/x", "t/zl3/y")
     t.open(lambda p: None)
-    t._loop = asyncio.new_event_loop()
-    t._loop.close()
+    closed = asyncio.new_event_loop()
+    closed.close()
+    assert t._subscriber is not None
+    t._subscriber._loop = closed
 
     class FakeSample:  # only the attribute the callback reads
         payload = zenoh.ZBytes(b"\x00")
 
-    t._on_sample(FakeSample())  # must not raise on a closed loop
+    t._subscriber._on_sample(FakeSample())  # must not raise on a closed loop
     t.close()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import zenoh
 
-from runtime.clock import RealClock
+from runtime.clock import Clock
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from tests.conftest import free_tcp_port
 
@@ -14,7 +14,7 @@ def session_pair() -> tuple[zenoh.Session, zenoh.Session]:
     port = free_tcp_port()
     a = open_session(ZenohEndpoints(listen=(loopback(port),)))
     b = open_session(ZenohEndpoints(connect=(loopback(port),)))
-    clock = RealClock()
+    clock = Clock()
     deadline = clock.now() + 5.0  # setup only: wait until the peers see each other
     while not list(b.info.peers_zid()) and clock.now() < deadline:
         clock.sleep_sync(0.005)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from protocol.io_lines import Line, input_bit, output_bit
-from runtime.clock import ScaledClock
+import pytest
+
+from runtime.clock import Clock
 from sim_devices.automation_interface import AutomationInterface
 from tests.gateway.io.waits import until
 
@@ -12,7 +14,7 @@ HEARTBEAT_BIT = output_bit(Line.HEARTBEAT)
 
 
 async def test_watchdog_follows_heartbeat_and_falls_after_silence():
-    clock = ScaledClock(50)
+    clock = Clock()
     ai = AutomationInterface(clock)
     await ai.start()
     try:
@@ -20,8 +22,9 @@ async def test_watchdog_follows_heartbeat_and_falls_after_silence():
         ai.apply_output_image(1 << HEARTBEAT_BIT)
         assert ai.watchdog and ai.input_image() >> WATCHDOG_BIT & 1
         t_last = clock.now()
-        await until(lambda: not ai.watchdog, clock, timeout=3 * ai.effective_silence)
-        assert clock.now() - t_last >= ai.effective_silence >= ai.watchdog_silence
+        await until(lambda: not ai.watchdog, clock, timeout=3 * ai.watchdog_silence, step=0.001)
+        # cell time: WATCHDOG falls when the silence has lasted watchdog_silence, however busy the host
+        assert clock.now() - t_last == pytest.approx(ai.watchdog_silence, abs=0.0011)
         ai.apply_output_image(0)  # a toggle brings it back
         assert ai.watchdog
     finally:
@@ -29,7 +32,7 @@ async def test_watchdog_follows_heartbeat_and_falls_after_silence():
 
 
 def test_dig_lines_are_mirrored_and_go_is_safe_without_watchdog():
-    ai = AutomationInterface(ScaledClock(50))
+    ai = AutomationInterface(Clock())
     ai.set_robot_output(2, True)
     ai.set_robot_output(3, True)
     assert ai.input_image() & 0b11 == 0b11
@@ -45,7 +48,7 @@ def test_dig_lines_are_mirrored_and_go_is_safe_without_watchdog():
 
 
 def test_halt_falls_on_contact_and_listeners_see_it():
-    ai = AutomationInterface(ScaledClock(50))
+    ai = AutomationInterface(Clock())
     images = []
     ai.add_input_listener(images.append)
     assert ai.input_image() >> HALT_BIT & 1

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from gateway.plc.register_map import ErrorID, entry
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from sim_devices.line_plc import SimLinePlc
 from sim_devices.line_plc import addresses as addr
 from tests.gateway.plc.helpers import BenchTracker, SleepAction, running_cell
@@ -39,7 +39,7 @@ def test_the_simulators_addresses_equal_the_register_map():
 
 @pytest.fixture
 def clock():
-    return ScaledClock(50.0)
+    return Clock()
 
 
 async def test_production_cycle_measures_every_part(clock):
@@ -90,6 +90,7 @@ async def test_disconnect_mid_action_still_finds_the_outcome(clock):
     assert out.done and again.done and len(slow.runs) == 2
 
 
+@pytest.mark.wall_clock  # the line PLC runs in another process: wall time
 async def test_command_line_runs_cycles_and_prints_outcomes(clock):
     import asyncio
     import json
@@ -98,11 +99,11 @@ async def test_command_line_runs_cycles_and_prints_outcomes(clock):
     async with running_cell(clock) as cell:
         proc = await asyncio.create_subprocess_exec(
             sys.executable, "-m", "sim_devices.line_plc", "--port", str(cell.config.plc.port), "--action", "90",
-            "--cycles", "2", "--time-scale", "50", stdout=asyncio.subprocess.PIPE)
+            "--cycles", "2", stdout=asyncio.subprocess.PIPE)
         out, _ = await asyncio.wait_for(proc.communicate(), 30)
         refused = await asyncio.create_subprocess_exec(
             sys.executable, "-m", "sim_devices.line_plc", "--port", str(cell.config.plc.port), "--action", "2",
-            "--time-scale", "50", stdout=asyncio.subprocess.PIPE)
+            stdout=asyncio.subprocess.PIPE)
         out2, _ = await asyncio.wait_for(refused.communicate(), 30)
     lines = [json.loads(line) for line in out.decode().splitlines()]
     assert proc.returncode == 0 and [(d["done"], d["latched_action"]) for d in lines] == [(True, 90)] * 2

@@ -10,7 +10,7 @@ import pytest
 
 from protocol.io_lines import CONFIRMED_GO, Line, pack_outputs
 from protocol.transforms import compose, from_kuka, invert, rotate
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.robot import RobotTarget, SimRobot
 from sim_devices.world import World, load_world
@@ -20,7 +20,7 @@ from tests.gateway.io.waits import until
 class Harness:
     """Plays the gateway's part on the lines directly: heartbeat and confirmed go."""
 
-    def __init__(self, clock: ScaledClock, seed: int = 0) -> None:
+    def __init__(self, clock: Clock, seed: int = 0) -> None:
         self.clock = clock
         self.world = World(load_world())
         self.ai = AutomationInterface(clock)
@@ -51,7 +51,7 @@ class Harness:
 
 
 async def _harness(seed: int = 0) -> Harness:
-    h = Harness(ScaledClock(20), seed)
+    h = Harness(Clock(), seed)
     await h.ai.start()
     h.beat()
     await h.robot.start()
@@ -150,11 +150,11 @@ async def test_next_move_lifts_off_after_a_touch_but_a_new_contact_is_a_collisio
         await _close(h)
 
 
-class SleepLog(ScaledClock):
-    """A scaled clock that notes every cell-time sleep the robot program asks for."""
+class SleepLog(Clock):
+    """The cell clock, noting every cell-time sleep the robot program asks for."""
 
-    def __init__(self, factor: float) -> None:
-        super().__init__(factor)
+    def __init__(self) -> None:
+        super().__init__()
         self.robot_sleeps: list[float] = []
 
     async def sleep(self, cell_seconds: float) -> None:
@@ -165,7 +165,7 @@ class SleepLog(ScaledClock):
 
 
 async def _probe_table(motion_time_scale: float):
-    clock = SleepLog(20)
+    clock = SleepLog()
     h = Harness(clock, seed=4)
     h.robot.motion_time_scale = motion_time_scale
     h.robot.input_poll_period = 0.003

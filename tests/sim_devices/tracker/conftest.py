@@ -12,7 +12,7 @@ from protocol.profile import DEFAULT_PROFILE
 from protocol.rotation import kuka_abc_to_matrix
 from protocol.tracker_frames import InputFrame, OutputFrame
 from protocol.transforms import make_transform
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.transport import VirtualBus, tracker_pdo_keys
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 
@@ -72,7 +72,7 @@ class Bench:
 
 
 def make_sim(bus: VirtualBus, keys, target=None, noise=None, **kwargs) -> SimTracker:
-    clock = ScaledClock(20.0)
+    clock = Clock()
     return SimTracker(bus.transport(*keys.slave()), clock, FixedTarget(T_TRACKER_TMAC) if target is None else target,
                       noise=noise or NoiseModel.off(), **kwargs)
 

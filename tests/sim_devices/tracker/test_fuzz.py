@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol.tracker_frames import OUTPUT_FRAME_SIZE, OutputFrame
-from runtime.clock import ScaledClock
+from runtime.clock import Clock
 from runtime.transport import VirtualBus, tracker_pdo_keys
 from sim_devices.tracker import FixedTarget, NoiseModel, SimTracker
 
@@ -32,7 +32,7 @@ def test_simulated_tracker_survives_random_requests(frames):
 
         from protocol.transforms import make_transform
         target = FixedTarget(make_transform(np.eye(3), [1000.0, 0.0, 0.0]))
-        sim = SimTracker(bus.transport(*keys.slave()), ScaledClock(20.0), target, noise=NoiseModel.off())
+        sim = SimTracker(bus.transport(*keys.slave()), Clock(), target, noise=NoiseModel.off())
         sim.attach()
         t = sim._boot_at
         for f in frames:

@@ -274,15 +274,13 @@ async def test_malformed_request_is_counted_and_ignored(bench):
 
 
 def test_rate_limits():
-    from runtime.clock import ScaledClock
+    from runtime.clock import Clock
     from runtime.transport import VirtualBus
     from sim_devices.tracker import FixedTarget, SimTracker
     bus = VirtualBus()
     with pytest.raises(ValueError, match="1000"):
-        SimTracker(bus.transport("a", "b"), ScaledClock(1.0), FixedTarget(None), rate_hz=2000)
-    sim = SimTracker(bus.transport("a", "b"), ScaledClock(50.0), FixedTarget(None), rate_hz=250)
-    assert sim.period_s == pytest.approx(0.05)  # 1 ms wall at 50x
-    sim = SimTracker(bus.transport("a", "b"), ScaledClock(1.0), FixedTarget(None), rate_hz=250)
+        SimTracker(bus.transport("a", "b"), Clock(), FixedTarget(None), rate_hz=2000)
+    sim = SimTracker(bus.transport("a", "b"), Clock(), FixedTarget(None), rate_hz=250)
     assert sim.period_s == pytest.approx(0.004)
 
 

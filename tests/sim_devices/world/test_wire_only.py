@@ -10,7 +10,7 @@ import sim_devices
 from tests.imports import imported_modules
 
 #: Shared infrastructure that counts as the wire (or the clock / error plumbing).
-ALLOWED = ("runtime.clock", "runtime.zenoh_session", "runtime.errors")
+ALLOWED = ("runtime.clock", "runtime.zenoh_session", "runtime.errors", "runtime.zenoh_pubsub", "runtime.modbus_client")
 
 
 @pytest.mark.parametrize("package", ["automation_interface", "robot", "world"])
