@@ -35,10 +35,10 @@ def running_sim(tmp_path_factory):
     port = free_tcp_port()
     path = tmp_path_factory.mktemp("cli") / "tracker.toml"
     path.write_text(CONFIG.format(port=port), encoding="utf-8")
-    proc = subprocess.Popen([sys.executable, "-m", "gateway", "sim", "tracker", "--config", str(path),
-                             "--time-scale", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-m", "gateway", "sim", "tracker", "--config", str(path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     banner = json.loads(proc.stdout.readline())
-    yield proc, banner, ["--config", str(path), "--time-scale", "20"]
+    yield proc, banner, ["--config", str(path)]
     if proc.poll() is None:
         proc.terminate()
         proc.wait(timeout=10)
@@ -53,7 +53,7 @@ def run(capsys, *argv):
 def test_banner_names_the_keys(running_sim):
     _, banner, _ = running_sim
     assert banner["pdo_in"] == "clitest/tracker/t7/pdo/in" and banner["pdo_out"] == "clitest/tracker/t7/pdo/out"
-    assert banner["time_scale"] == 20.0
+    assert banner["rate_hz"] == 250.0 and banner["cycle_s"] == pytest.approx(0.004)
 
 
 def test_every_command_from_the_cli(running_sim, capsys):
@@ -88,7 +88,7 @@ def test_every_command_from_the_cli(running_sim, capsys):
 
 def test_no_tracker_is_link_offline(capsys):
     code, out, err = run(capsys, "tracker", "shutdown", "--endpoint", f"tcp/127.0.0.1:{free_tcp_port()}",
-                         "--time-scale", "20", "--ready-timeout", "1")
+                         "--ready-timeout", "1")
     assert code == 2 and out == "" and "link offline" in err
 
 
