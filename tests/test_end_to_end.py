@@ -16,6 +16,7 @@ import sqlite3
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -24,6 +25,7 @@ from gateway.cell import default_config_text
 from gateway.demo import DemoResult, demo_cell, run_demo
 from gateway.plc.register_map import ErrorID
 from gateway.storage import Store
+from runtime.clock import run
 from runtime.zenoh_session import ZenohEndpoints, open_session
 from sim_devices.line_plc import SimLinePlc
 from tests.conftest import free_tcp_port
@@ -49,7 +51,13 @@ def demo(tmp_path_factory) -> tuple[DemoResult, list[str], list[dict], Path]:
         opened.extend([session.declare_subscriber(prefix, on_sample), session])
 
     try:
-        result = asyncio.run(run_demo(50.0, workdir, out=lines.append, tty=False, on_started=subscribe))
+        result = run(run_demo(workdir, out=lines.append, tty=False, on_started=subscribe), virtual=True)
+        deadline = time.monotonic() + 10.0  # the plant system is outside the cell: its samples come in wall time
+        while time.monotonic() < deadline:
+            with lock:
+                if {m["run_id"] for m in published} >= {2, 3}:
+                    break
+            time.sleep(0.01)
     finally:
         if opened:
             opened[0].undeclare()
@@ -113,7 +121,7 @@ def test_demo_output_reports_and_plant_bus(demo) -> None:
 
 
 async def test_watchdog_loss_mid_inspection_aborts_records_and_holds_robot_ready(tmp_path) -> None:
-    cell = demo_cell(50.0, tmp_path)
+    cell = demo_cell(tmp_path)
     async with cell:
         plc = SimLinePlc("127.0.0.1", cell.config.plc.port, clock=cell.clock)
         plc.ready_timeout_s = 120.0
@@ -137,7 +145,7 @@ async def test_watchdog_loss_mid_inspection_aborts_records_and_holds_robot_ready
             flags = await plc.flags()
             assert not flags.robot_ready  # held 0 until the condition clears and a reset is requested
             cell.devices.sim.interface.watchdog_forced_low = False
-            await asyncio.sleep(0.5)
+            await cell.clock.sleep(0.5)
             assert not (await plc.flags()).robot_ready
             await plc.start_action(90, wait_ready=False)  # fault reset is accepted while RobotReady is 0
             reset = await plc.finish_action(90)
@@ -148,7 +156,7 @@ async def test_watchdog_loss_mid_inspection_aborts_records_and_holds_robot_ready
 def _config_file(tmp_path: Path) -> tuple[Path, int]:
     port = free_tcp_port()
     text = (default_config_text()
-            .replace("time_scale = 1.0", "time_scale = 50.0")
+            .replace("time_scale = 1.0", "time_scale = 50.0")  # paced: the line PLC below runs in wall time
             .replace("port = 5020", f"port = {port}")
             .replace("port = 5021", f"port = {free_tcp_port()}")
             .replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_tcp_port()}")
@@ -182,6 +190,7 @@ def _points(db: Path, run_id: int) -> int:
         return int(con.execute("SELECT COUNT(*) FROM points WHERE run_id = ?", (run_id,)).fetchone()[0])
 
 
+@pytest.mark.wall_clock  # the gateway runs in its own process; the line PLC here runs in wall time
 async def test_killed_gateway_keeps_every_committed_point_and_marks_the_run_aborted(tmp_path) -> None:
     config, port = _config_file(tmp_path)
     db = tmp_path / "gateway.sqlite3"

@@ -11,6 +11,9 @@ from pymodbus.client import AsyncModbusTcpClient
 
 from tests.conftest import free_tcp_port
 
+# `gateway up` runs in its own process: the test talks to it in wall time.
+pytestmark = pytest.mark.wall_clock
+
 
 async def _start(*args: str) -> asyncio.subprocess.Process:
     return await asyncio.create_subprocess_exec(sys.executable, "-m", "gateway", "up", *args,
@@ -20,12 +23,13 @@ async def _start(*args: str) -> asyncio.subprocess.Process:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 async def test_up_serves_the_plc_link_until_interrupted(tmp_path, sig):
     cfg = tmp_path / "cell.toml"
-    cfg.write_text("[plc]\nword_order = 'CDAB'\n[tracker]\nkind = 'none'\n")
+    cfg.write_text("[clock]\nmode = 'virtual'\n[plc]\nword_order = 'CDAB'\n[tracker]\nkind = 'none'\n")
     port = free_tcp_port()
     proc = await _start("--config", str(cfg), "--modbus-port", str(port), "--time-scale", "50")
     try:
         line = (await asyncio.wait_for(proc.stdout.readline(), 20)).decode()
-        assert f"Modbus TCP on 127.0.0.1:{port}" in line and "word order CDAB" in line and "time scale 50" in line
+        assert f"Modbus TCP on 127.0.0.1:{port}" in line and "word order CDAB" in line
+        assert "virtual cell time x50" in line
         c = AsyncModbusTcpClient("127.0.0.1", port=port, timeout=2, retries=0)
         assert await c.connect()
         assert (await c.read_discrete_inputs(0, count=4, device_id=1)).bits[:4] == [True, False, False, False]
@@ -58,6 +62,8 @@ async def test_up_with_the_simulated_tracker_serves_a_stationary_measurement(tmp
 
     cfg = tmp_path / "cell.toml"
     cfg.write_text(f"""
+[clock]
+mode = "virtual"
 [tracker]
 kind = "simulated"
 endpoint = "tcp/127.0.0.1:{free_tcp_port()}"

@@ -5,6 +5,8 @@ from __future__ import annotations
 import asyncio
 import itertools
 
+import pytest
+
 from gateway.io.canopen_node import CanopenIONode
 from gateway.io.supervisor import AutomationInterfaceSupervisor
 from protocol.io_lines import Line
@@ -16,6 +18,10 @@ from tests.gateway.io.waits import until
 _channels = itertools.count()
 NODE_ID = 0x21
 
+
+# The CANopen stack runs on python-can's notifier threads, which the cell clock does not count:
+# these tests run in wall time.
+pytestmark = pytest.mark.wall_clock
 
 async def _cell(clock: Clock):
     channel = f"io-test-{next(_channels)}"

@@ -85,8 +85,12 @@ async def test_watchdog_falls_when_gateway_heartbeat_stops():
         await until(lambda: supervisor.ready, clock)
         await supervisor.stop()  # the gateway stops heartbeating but the link stays up
         t_stop = clock.now()
-        await until(lambda: not io.level(Line.WATCHDOG), clock, timeout=3 * ai.effective_silence)
-        assert clock.now() - t_stop >= ai.effective_silence - supervisor.heartbeat_period
+        await until(lambda: not io.level(Line.WATCHDOG), clock, timeout=3 * ai.watchdog_silence)
+        # cell time: the last toggle was at most one heartbeat before the stop; the gateway reads the
+        # fall within one poll period (plus the 10 ms step of `until`)
+        elapsed = clock.now() - t_stop
+        latest = ai.watchdog_silence + io.poll_period + 0.011
+        assert ai.watchdog_silence - supervisor.heartbeat_period <= elapsed <= latest
         assert not ai.robot_input(1)
     finally:
         await _teardown(ai, module, io, supervisor)

@@ -41,23 +41,27 @@ class Mbpoll:
         exe = shutil.which("mbpoll")
         assert exe, "mbpoll is not installed: run .ci/run or `apt-get install mbpoll`"
         self.exe, self.port = exe, port
+        self.clock = Clock()
 
     async def __call__(self, reg: dict, *values: str, count: int = 1) -> dict[int, str]:
         kind = self.TYPES[(reg["table"], reg["type"])]
         args = [self.exe, "-m", "tcp", "-p", str(self.port), "-a", "1", "-0", "-1", "-B", "-o", "2",
                 "-t", kind, "-r", str(reg["address"]), *([] if values else ["-c", str(count)]), "127.0.0.1", *values]
-        proc = await asyncio.create_subprocess_exec(*args, stdout=asyncio.subprocess.PIPE,
-                                                    stderr=asyncio.subprocess.PIPE)
-        out, err = await proc.communicate()
+        # mbpoll is a participant the cell clock cannot see: the cell time stands still while it runs
+        with self.clock.hold("mbpoll"):
+            proc = await asyncio.create_subprocess_exec(*args, stdout=asyncio.subprocess.PIPE,
+                                                        stderr=asyncio.subprocess.PIPE)
+            out, err = await proc.communicate()
         assert proc.returncode == 0, f"mbpoll failed: {' '.join(args)}\n{out.decode()}\n{err.decode()}"
         return {int(a): v for a, v in _VALUE.findall(out.decode())}
 
 
 async def test_mbpoll_drives_a_stationary_measurement(regmap):
-    clock = Clock()  # a precise measurement (5 s) takes 0.5 s: long enough to see Busy from a new process
+    clock = Clock()  # cell time: it stands still while mbpoll runs, so mbpoll sees Busy during the 5 s
     tracker = BenchTracker(clock)
     async with running_cell(clock, tracker=tracker) as cell:
         mb = Mbpoll(cell.config.plc.port)
+        await clock.sleep(1.0)  # let the cell come up (RobotReady)
         ready = regmap["RobotReady"]
         assert (await mb(ready, count=4))[ready["address"]] == "1"
         await mb(regmap["StationaryMode"], "2")
@@ -89,9 +93,11 @@ async def test_mbpoll_sees_exception_2_on_a_read_only_write(regmap):
         exe = shutil.which("mbpoll")
         assert exe, "mbpoll is not installed: run .ci/run or `apt-get install mbpoll`"
         reg = regmap["HoldingHeartbeat"]
-        proc = await asyncio.create_subprocess_exec(
-            exe, "-m", "tcp", "-p", str(cell.config.plc.port), "-a", "1", "-0", "-1", "-o", "2", "-t", "4", "-r",
-            str(reg["address"]), "127.0.0.1", "5", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.STDOUT)
-        out, _ = await proc.communicate()
+        with clock.hold("mbpoll"):
+            proc = await asyncio.create_subprocess_exec(
+                exe, "-m", "tcp", "-p", str(cell.config.plc.port), "-a", "1", "-0", "-1", "-o", "2", "-t", "4", "-r",
+                str(reg["address"]), "127.0.0.1", "5", stdout=asyncio.subprocess.PIPE,
+                stderr=asyncio.subprocess.STDOUT)
+            out, _ = await proc.communicate()
         assert proc.returncode != 0 and "Illegal data address" in out.decode()
         assert cell.events.of_kind("modbus_refused")[-1].fields["exception"] == 2

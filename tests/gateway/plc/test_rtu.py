@@ -38,6 +38,7 @@ async def pty_pair(tmp_path):
         proc.wait(timeout=5)
 
 
+@pytest.mark.wall_clock  # the bytes travel through socat, another process: wall time
 async def test_full_action_and_refusals_over_rtu(pty_pair):
     gateway_tty, plc_tty = pty_pair
     clock = Clock()

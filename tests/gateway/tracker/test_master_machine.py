@@ -90,7 +90,7 @@ async def test_stationary_returns_the_held_measurement(crafted):
     m = await task
     assert m.source == "stationary" and m.valid
     assert m.position_mm == pytest.approx((0.0, 0.0, 1234.0))
-    assert m.cell_time > 0
+    assert m.cell_time == client.clock.now()  # stamped with the cell time the result frame arrived
     # a held result is not a live cyclic sample
     assert client.latest_valid() is None or client.latest_valid().position_mm != m.position_mm
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from protocol.io_lines import Line, input_bit, output_bit
 import pytest
 
+from protocol.io_lines import Line, input_bit, output_bit
 from runtime.clock import Clock
 from sim_devices.automation_interface import AutomationInterface
 from tests.gateway.io.waits import until

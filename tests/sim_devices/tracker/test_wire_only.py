@@ -8,7 +8,8 @@ import sim_devices.tracker
 from tests.imports import imported_modules
 
 #: Shared infrastructure that counts as the wire (or as the clock/state-table plumbing).
-ALLOWED = ("runtime.clock", "runtime.statetable", "runtime.transport", "runtime.zenoh_session", "runtime.errors", "runtime.zenoh_pubsub", "runtime.modbus_client")
+ALLOWED = ("runtime.clock", "runtime.statetable", "runtime.transport", "runtime.zenoh_session", "runtime.errors",
+           "runtime.zenoh_pubsub", "runtime.modbus_client")
 
 
 def test_only_shared_infrastructure_is_imported():
