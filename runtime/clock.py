@@ -161,6 +161,9 @@ class VirtualTimeLoop(asyncio.SelectorEventLoop):
 
     def _advance(self, timeout: float, inner: selectors.BaseSelector) -> list[tuple[selectors.SelectorKey, int]]:
         target = self._vtime + timeout
+        scheduled = getattr(self, "_scheduled", None)
+        if scheduled and abs(scheduled[0].when() - target) <= 1e-9 * max(1.0, abs(target)):
+            target = scheduled[0].when()  # land exactly on the timer (no rounding of now + (when - now))
         events: list[tuple[selectors.SelectorKey, int]] = []
         if self.pace is not None:
             wall = time.monotonic()

@@ -27,6 +27,7 @@ def _demo(args: argparse.Namespace) -> int:
     from runtime.clock import run
 
     logging.basicConfig(level=logging.ERROR, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.getLogger("runtime.clock").setLevel(logging.WARNING)  # a lease that ran out is worth knowing
     if args.time_scale < 0:
         raise CliFailure(f"--time-scale must be >= 0 (0: as fast as the cell goes), got {args.time_scale}")
     result = run(run_demo(Path(args.workdir), seed=args.seed, world=args.world, realtime=args.realtime),

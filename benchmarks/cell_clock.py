@@ -1,0 +1,159 @@
+"""The cell clock: demo wall time idle and loaded, reproducibility, and the idle CPU of `gateway up`.
+
+    python benchmarks/cell_clock.py [--window 20] [--skip-demo] [--skip-idle]
+
+1. Runs `gateway demo --seed 0` twice in fresh work directories: on an idle machine, then with
+   two CPU-burning processes beside it (both cores busy). Prints both wall times beside the
+   scaled-time demo this design replaced (47 s idle on this 2-core machine, and it failed
+   with the cores busy), and compares the two `summary.json` files value by value (equal within
+   1e-9 mm / deg is the bar: the same seed gives the same numbers however loaded the host is).
+2. Starts `gateway up` with the built-in cell (virtual cell time paced at x1, the simulated
+   tracker streaming 250 Hz) and, beside it, a bare Zenoh subscriber process receiving the same
+   tracker stream from the gateway's router; after a settling time it samples both processes'
+   CPU time (utime + stime from /proc) over the same window and prints them side by side.
+
+Nothing here asserts; the figures are for docs/cell-clock.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Wall time of `make demo` with the scaled clock (x50) this design replaced, same machine.
+SCALED_DEMO_WALL_S = 47.0
+TICKS = os.sysconf("SC_CLK_TCK")
+
+BARE_SUBSCRIBER = r"""
+import json, sys, time, zenoh
+conf = zenoh.Config()
+conf.insert_json5("mode", '"client"')
+conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+conf.insert_json5("scouting/multicast/enabled", "false")
+session = zenoh.open(conf)
+count = [0]
+def on_sample(sample):
+    sample.payload.to_bytes()
+    count[0] += 1
+sub = session.declare_subscriber(sys.argv[2], on_sample)
+print("subscribed", flush=True)
+while True:
+    time.sleep(1.0)
+    print(count[0], flush=True)
+"""
+
+
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process (s), threads included."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICKS
+
+
+def run_demo(workdir: Path) -> tuple[float, dict[str, Any]]:
+    start = time.monotonic()
+    subprocess.run([sys.executable, "-m", "gateway", "demo", "--seed", "0", "--workdir", str(workdir)],
+                   cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+    wall = time.monotonic() - start
+    return wall, json.loads((workdir / "summary.json").read_text())
+
+
+def numbers(doc: Any, path: str = "") -> dict[str, float]:
+    """Every number in a JSON document, by path."""
+    out: dict[str, float] = {}
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            out.update(numbers(v, f"{path}/{k}"))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            out.update(numbers(v, f"{path}/{i}"))
+    elif isinstance(doc, (int, float)) and not isinstance(doc, bool):
+        out[path] = float(doc)
+    return out
+
+
+def demo_figures(tmp: Path) -> None:
+    print("demo (gateway demo --seed 0)")
+    idle_wall, idle = run_demo(tmp / "idle")
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        loaded_wall, loaded = run_demo(tmp / "loaded")
+    finally:
+        for b in burners:
+            b.kill()
+            b.wait()
+    a, b = numbers(idle), numbers(loaded)
+    worst = max((abs(a[k] - b[k]) for k in a.keys() & b.keys()), default=0.0)
+    same_keys = a.keys() == b.keys()
+    print(f"  {'':<34}{'wall s':>10}")
+    print(f"  {'scaled clock x50 (before), idle':<34}{SCALED_DEMO_WALL_S:>10.1f}   (failed with both cores busy)")
+    print(f"  {'cell clock, idle':<34}{idle_wall:>10.1f}   ({SCALED_DEMO_WALL_S / idle_wall:.1f}x faster)")
+    print(f"  {'cell clock, 2 CPU burners beside':<34}{loaded_wall:>10.1f}")
+    print(f"  summary.json idle vs loaded: {len(a)} numbers, same fields: {same_keys}, "
+          f"largest difference {worst:.3g} (bar: 1e-9)")
+
+
+def idle_cpu(window: float, settle: float) -> None:
+    from tests.conftest import free_tcp_port
+
+    print(f"idle CPU over {window:g} s (gateway up, built-in cell, x1; tracker 250 Hz)")
+    tmp = Path(tempfile.mkdtemp(prefix="cell-clock-"))
+    zport, mport, ioport = free_tcp_port(), free_tcp_port(), free_tcp_port()
+    config = tmp / "cell.toml"
+    from gateway.cell import default_config_text
+
+    config.write_text(default_config_text()
+                      .replace("port = 5020", f"port = {mport}").replace("port = 5021", f"port = {ioport}")
+                      .replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{zport}")
+                      .replace('path = "var/gateway.sqlite3"', f'path = "{tmp / "gateway.sqlite3"}"'))
+    gateway = subprocess.Popen([sys.executable, "-m", "gateway", "up", "--config", str(config)], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    bare = None
+    try:
+        assert gateway.stdout is not None
+        gateway.stdout.readline()
+        bare = subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, f"tcp/127.0.0.1:{zport}",
+                                 "cell/tracker/1/pdo/in"], stdout=subprocess.PIPE, text=True)
+        assert bare.stdout is not None
+        bare.stdout.readline()
+        time.sleep(settle)
+        g0, b0, n0 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int(bare.stdout.readline())
+        time.sleep(window)
+        g1, b1, n1 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int(bare.stdout.readline())
+    finally:
+        for p in (gateway, bare):
+            if p is not None:
+                p.terminate()
+                p.wait(timeout=20)
+    rate = (n1 - n0) / window
+    g, b = (g1 - g0) / window, (b1 - b0) / window
+    print(f"  {'process':<44}{'CPU %':>8}")
+    print(f"  {'bare Zenoh subscriber (same stream)':<44}{100 * b:>8.1f}   ({rate:.0f} frames/s received)")
+    print(f"  {'gateway up (gateway + simulated cell)':<44}{100 * g:>8.1f}   ({g / b:.1f}x the bare subscriber)")
+
+
+def main() -> int:
+    sys.path.insert(0, str(ROOT))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--window", type=float, default=20.0, help="idle CPU sampling window (s)")
+    parser.add_argument("--settle", type=float, default=5.0, help="wait after start before sampling (s)")
+    parser.add_argument("--skip-demo", action="store_true")
+    parser.add_argument("--skip-idle", action="store_true")
+    args = parser.parse_args()
+    if not args.skip_demo:
+        with tempfile.TemporaryDirectory(prefix="cell-clock-demo-") as tmp:
+            demo_figures(Path(tmp))
+    if not args.skip_idle:
+        idle_cpu(args.window, args.settle)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
