@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import heapq
+import itertools
 import logging
 import selectors
 import time
@@ -51,6 +53,8 @@ class CellGate:
         self.lease_s = lease_s
         self._holds: dict[int, tuple[float, str]] = {}
         self._next_token = 0
+        #: Arrived messages waiting to be handed over, by the token they were sent with.
+        self._mailbox: list[tuple[int, Callable[[Any], None], Any]] = []
         #: Holds and messages dropped because their lease ran out (each was logged).
         self.expired = 0
 
@@ -68,6 +72,25 @@ class CellGate:
     def busy(self) -> bool:
         """True while something holds the time."""
         return bool(self._holds)
+
+    def post(self, token: int, handler: Callable[[Any], None], message: Any) -> None:
+        """An arrived message sent under `token`: handed to `handler` once the cell is settled."""
+        heapq.heappush(self._mailbox, (token, handler, message))
+
+    @property
+    def has_mail(self) -> bool:
+        """True while arrived messages wait to be handed over."""
+        return bool(self._mailbox)
+
+    def deliver_mail(self) -> None:
+        """Hand every waiting message to its handler, in the order they were sent."""
+        mail, self._mailbox = sorted(self._mailbox, key=lambda item: item[0]), []
+        for _, handler, message in mail:
+            try:
+                handler(message)
+            except Exception as exc:  # like a failing loop callback: report it, go on
+                asyncio.get_running_loop().call_exception_handler(
+                    {"message": f"cell clock: exception in message handler {handler!r}", "exception": exc})
 
     def wall_until_expiry(self) -> float:
         """Wall seconds until the first hold's lease ends (0 when one already has)."""
@@ -96,13 +119,19 @@ class _VirtualTimeSelector(selectors.BaseSelector):
     def __init__(self, loop: VirtualTimeLoop, inner: selectors.BaseSelector) -> None:
         self._loop = loop
         self._inner = inner
+        self._order: dict[int, int] = {}
+        self._registrations = itertools.count()
 
     # -- delegation ------------------------------------------------------------------------
     def register(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
-        return self._inner.register(fileobj, events, data)
+        key = self._inner.register(fileobj, events, data)
+        self._order[key.fd] = next(self._registrations)
+        return key
 
     def unregister(self, fileobj: Any) -> selectors.SelectorKey:
-        return self._inner.unregister(fileobj)
+        key = self._inner.unregister(fileobj)
+        self._order.pop(key.fd, None)
+        return key
 
     def modify(self, fileobj: Any, events: int, data: Any = None) -> selectors.SelectorKey:
         return self._inner.modify(fileobj, events, data)
@@ -116,19 +145,29 @@ class _VirtualTimeSelector(selectors.BaseSelector):
     def close(self) -> None:
         self._inner.close()
 
+    def _sorted(self, events: list[tuple[selectors.SelectorKey, int]]) -> list[tuple[selectors.SelectorKey, int]]:
+        # Sockets ready at the same moment are handled in the order they were registered (the
+        # cell's own order), not in the order the kernel happens to list them.
+        if len(events) > 1:
+            events.sort(key=lambda event: self._order.get(event[0].fd, -1))
+        return events
+
     # -- the clock -------------------------------------------------------------------------
     def select(self, timeout: float | None = None) -> list[tuple[selectors.SelectorKey, int]]:
         if timeout is not None and timeout <= 0:
-            return self._inner.select(0)
+            return self._sorted(self._inner.select(0))
         events = self._inner.select(0)
         if events:
-            return events
+            return self._sorted(events)
         gate = self._loop.gate
         while gate.busy:  # something is in flight: wait for it in wall time (it arrives as I/O)
             events = self._inner.select(max(gate.wall_until_expiry(), 1e-4))
             if events:
-                return events
+                return self._sorted(events)
             gate.expire()
+        if gate.has_mail:  # settled: hand the arrived messages over in the order they were sent
+            self._loop.call_soon(gate.deliver_mail)
+            return []
         if timeout is None:  # no timer at all: the cell waits for the outside world
             return self._inner.select(None)
         return self._loop._advance(timeout, self._inner)

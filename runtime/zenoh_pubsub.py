@@ -90,7 +90,15 @@ class CellSubscriber:
 
     def _deliver(self, payload: bytes) -> None:
         if self._pending and self._gate is not None:
-            self._gate.release(self._pending.popleft())
+            # Arrived: it no longer holds the time, but it is handed over only once the cell has
+            # settled, in the order it was sent (its token), whatever order Zenoh delivered in.
+            token = self._pending.popleft()
+            self._gate.release(token)
+            self._gate.post(token, self._handle, payload)
+        else:
+            self._handle(payload)
+
+    def _handle(self, payload: bytes) -> None:
         if not self._closed:
             self._handler(payload)
 
