@@ -33,7 +33,7 @@ SCALED_DEMO_WALL_S = 47.0
 TICKS = os.sysconf("SC_CLK_TCK")
 
 BARE_SUBSCRIBER = r"""
-import json, sys, time, zenoh
+import json, pathlib, sys, time, zenoh
 conf = zenoh.Config()
 conf.insert_json5("mode", '"client"')
 conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
@@ -45,9 +45,10 @@ def on_sample(sample):
     count[0] += 1
 sub = session.declare_subscriber(sys.argv[2], on_sample)
 print("subscribed", flush=True)
+out = pathlib.Path(sys.argv[3])
 while True:
-    time.sleep(1.0)
-    print(count[0], flush=True)
+    time.sleep(0.2)
+    out.write_text(str(count[0]))
 """
 
 
@@ -120,13 +121,13 @@ def idle_cpu(window: float, settle: float) -> None:
         assert gateway.stdout is not None
         gateway.stdout.readline()
         bare = subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, f"tcp/127.0.0.1:{zport}",
-                                 "cell/tracker/1/pdo/in"], stdout=subprocess.PIPE, text=True)
+                                 "cell/tracker/1/pdo/in", str(tmp / "frames")], stdout=subprocess.PIPE, text=True)
         assert bare.stdout is not None
         bare.stdout.readline()
         time.sleep(settle)
-        g0, b0, n0 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int(bare.stdout.readline())
+        g0, b0, n0 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
         time.sleep(window)
-        g1, b1, n1 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int(bare.stdout.readline())
+        g1, b1, n1 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
     finally:
         for p in (gateway, bare):
             if p is not None:

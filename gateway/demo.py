@@ -39,12 +39,14 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-#: Cyclic rate of the demo's simulated tracker (cell Hz) and the idle poll period of its I/O module
-#: (cell s). In virtual time every frame and every poll costs wall time while it adds nothing to a
-#: demo whose points are stationary measurements: a few percent more cell time, several times less
-#: wall time.
-DEMO_TRACKER_RATE_HZ = 10.0
+#: The demo's simulated tracker streams 5 Hz of cell time, its I/O module is polled every 0.1 s
+#: while idle (2 ms while a handshake edge is awaited), HEARTBEAT toggles every 0.5 s (WATCHDOG
+#: waits 2 s) and the line PLC polls every 0.1 s. In virtual time every frame and every poll costs
+#: wall time, while they add nothing to a demo whose points are stationary measurements: the
+#: cell takes about 4 % more cell time than at 250 Hz / 10 ms and several times less wall time.
+DEMO_TRACKER_RATE_HZ = 5.0
 DEMO_IO_POLL_PERIOD_S = 0.1
+DEMO_HEARTBEAT_PERIOD_S = 0.5
 DEMO_PLC_POLL_PERIOD_S = 0.1
 
 
@@ -57,7 +59,8 @@ def demo_cell(workdir: Path, seed: int = 0, world: str = "default", realtime: bo
         tracker=dataclasses.replace(config.tracker, endpoint=f"tcp/127.0.0.1:{free_port()}",
                                     sim={**config.tracker.sim, "seed": seed, "rate_hz": DEMO_TRACKER_RATE_HZ}),
         robot=dataclasses.replace(config.robot, world=world, io={**config.robot.io, "port": free_port(),
-                                                                       "poll_period_s": DEMO_IO_POLL_PERIOD_S},
+                                                                       "poll_period_s": DEMO_IO_POLL_PERIOD_S,
+                                                                       "heartbeat_period_s": DEMO_HEARTBEAT_PERIOD_S},
                                    seed=seed),
         cycles=dataclasses.replace(config.cycles, storage_path=str(workdir / "gateway.sqlite3")),
     )

@@ -30,6 +30,8 @@ class IOConfig:
     node_id: int = 0x21  #: canopen
     #: modbus: cell seconds between two reads of the inputs while no handshake edge is awaited.
     poll_period_s: float = 0.01
+    #: Cell seconds between two HEARTBEAT toggles (the Automation Interface's WATCHDOG waits 2 s).
+    heartbeat_period_s: float = 0.1
 
     @classmethod
     def from_dict(cls, section: dict[str, Any]) -> IOConfig:
@@ -40,6 +42,8 @@ class IOConfig:
         config = cls(**section)
         if not (isinstance(config.poll_period_s, (int, float)) and 0 < config.poll_period_s <= 1.0):
             raise ConfigError(f"[io] poll_period_s must be in (0, 1] s, got {config.poll_period_s!r}")
+        if not (isinstance(config.heartbeat_period_s, (int, float)) and 0 < config.heartbeat_period_s <= 1.0):
+            raise ConfigError(f"[io] heartbeat_period_s must be in (0, 1] s, got {config.heartbeat_period_s!r}")
         if config.backend not in BACKENDS:
             raise ConfigError(f"[io] backend {config.backend!r} unknown; choose one of {sorted(BACKENDS)}")
         return config

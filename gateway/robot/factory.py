@@ -41,4 +41,5 @@ def build_robot_side(
     """DigitalIO + AutomationInterfaceSupervisor + RobotLink for a config (not started)."""
     io = build_digital_io(io_config, clock, device)
     supervisor = AutomationInterfaceSupervisor(io, clock)
+    supervisor.heartbeat_period = float(io_config.heartbeat_period_s)
     return RobotSide(io, supervisor, RobotLink(io, supervisor, session, clock, prefix))

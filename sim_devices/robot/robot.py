@@ -182,7 +182,7 @@ class SimRobot:
         angle = math.degrees((rotations[0].inv() * rotations[1]).magnitude())
         duration = max(distance / self.robot_cfg.linear_speed, angle / self.angular_speed) * self.motion_time_scale
         steps = max(1, math.ceil(duration / self.cycle))
-        slerp = Slerp([0.0, 1.0], rotations)
+        orientations = Slerp([0.0, 1.0], rotations)(np.arange(1, steps + 1) / steps).as_matrix()  # one call a move
         t_next = self.clock.now()
         # A move that starts with the probe resting on a surface (HALT low after a probing touch)
         # lifts off it; only a HALT that falls during the move is a collision.
@@ -198,7 +198,7 @@ class SimRobot:
                 return "collision", self.clock.now()
             s = k / steps
             T = np.eye(4)
-            T[:3, :3] = slerp([s]).as_matrix()[0]
+            T[:3, :3] = orientations[k - 1]
             T[:3, 3] = (1 - s) * T_start[:3, 3] + s * T_goal[:3, 3]
             self.T_robot_tip = T
             self._update_world()

@@ -120,9 +120,12 @@ async def test_go_dropped_mid_move_stops_at_once():
         h.go(True)
         await h.clock.sleep(0.5)
         h.go(False)
-        await until(lambda: h.robot.reports[-1].seq == 2, h.clock)
+        t_drop = h.clock.now()
+        await until(lambda: h.robot.reports[-1].seq == 2, h.clock, step=0.001)
         report = h.robot.reports[-1]
         assert report.status == "aborted" and "confirmed go" in report.message
+        # cell time: the robot notices at its next interpolation cycle, however busy the host is
+        assert 0.0 <= report.cell_time - t_drop <= SimRobot.cycle + 1e-9
         assert -200.0 < report.pose_act_mes[1] < 250.0
         assert not h.ai.input_image() & 0b10  # no position reached for an aborted move
     finally:
