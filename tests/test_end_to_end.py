@@ -157,6 +157,7 @@ def _config_file(tmp_path: Path) -> tuple[Path, int]:
     port = free_tcp_port()
     text = (default_config_text()
             .replace("time_scale = 1.0", "time_scale = 50.0")  # paced: the line PLC below runs in wall time
+            .replace("rate_hz = 250.0", "rate_hz = 20.0")  # every frame costs CPU; the points are stationary
             .replace("port = 5020", f"port = {port}")
             .replace("port = 5021", f"port = {free_tcp_port()}")
             .replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{free_tcp_port()}")
