@@ -115,7 +115,7 @@ class Cell:
             await self.stop()
             raise
 
-    #: Wall seconds one component may take to stop before the cell gives up on it and goes on:
+    #: Seconds (cell time) one component may take to stop before the cell gives up on it and goes on:
     #: a shutdown must never hang the gateway (everything recorded is already committed).
     stop_timeout_s = 10.0
 

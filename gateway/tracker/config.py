@@ -28,10 +28,6 @@ DEFAULT_PROCESSING_TIMEOUTS: dict[str, float] = {
 }
 
 
-#: Settings of earlier versions that no longer exist (a config naming one gets a clear error).
-RETIRED_SETTINGS = frozenset({"offline_min_wall_s", "timeout_min_wall_s"})
-
-
 @dataclass(frozen=True)
 class TrackerLinkConfig:
     """Where the tracker's frames travel and how long the master waits for each step."""
@@ -79,10 +75,6 @@ class TrackerLinkConfig:
         """Build from a parsed TOML table; unknown keys raise ConfigError."""
         known = {f.name for f in fields(cls)}
         extra = set(data) - known
-        retired = extra & RETIRED_SETTINGS
-        if retired:
-            raise ConfigError(f"tracker setting(s) {sorted(retired)} were removed: the cell clock never runs ahead "
-                              "of the gateway, so no timeout needs a wall-time floor; delete them")
         if extra:
             raise ConfigError(f"unknown tracker link setting(s) {sorted(extra)}; known: {sorted(known)}")
         kwargs = dict(data)

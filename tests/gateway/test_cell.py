@@ -32,7 +32,7 @@ def test_built_in_config_is_the_documented_default():
     ("[clock]\nmode = 'fast'", "mode must be one of wall, virtual"),
     ("[clock]\ntime_scal = 2", "unknown key"),
     ("[clock]\nmode = 'virtual'\n[tracker]\nkind = 'external'", "needs every device simulated"),
-    ("[tracker]\noffline_min_wall_s = 0.25", "were removed"),
+    ("[tracker]\noffline_min_wall_s = 0.25", "unknown tracker link setting"),
     ("[tracker]\nkind = 'laser'", "kind must be one of"),
     ("[plc.rtu]\nenabled = true", "enabled but no port"),
     ("[plc.rtu]\nparity = 'X'", "parity must be"),
