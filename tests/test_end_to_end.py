@@ -103,6 +103,17 @@ def test_good_part_passes_and_the_deviating_part_fails_on_the_right_features(dem
     assert bad["feature_verdicts"] == {"pad": True, "ring_thickness": False, "bore": False}
 
 
+def test_summary_holds_every_printed_value(demo) -> None:
+    result, _, _, workdir = demo
+    summary = json.loads((workdir / "summary.json").read_text())
+    assert summary["seed"] == 0 and summary["calibration"] == json.loads(json.dumps(result.calibration))
+    assert [r["run_id"] for r in summary["runs"]] == [i["run_id"] for i in result.inspections]
+    for run_doc, inspection in zip(summary["runs"], result.inspections, strict=True):
+        assert run_doc["verdict"] == ("PASS" if inspection["passed"] else "FAIL")
+        assert [(f["feature"], f["name"], f["measured"], f["truth"], f["error"]) for f in run_doc["features"]] == [
+            (r["feature"], r["name"], r["actual"], r["truth"], r["error"]) for r in inspection["rows"]]
+
+
 def test_demo_output_reports_and_plant_bus(demo) -> None:
     result, lines, published, workdir = demo
     text = "\n".join(lines)
