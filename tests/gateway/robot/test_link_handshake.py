@@ -14,6 +14,7 @@ from gateway.io.virtual import VirtualDigitalIO, VirtualIOModule
 from gateway.robot import KukaPose, RobotLink, RobotLinkError
 from protocol.io_lines import Line
 from runtime.clock import Clock
+from runtime.zenoh_pubsub import CellPublisher, CellSubscriber, wait_for_routes
 from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
 from tests.conftest import free_tcp_port
 from tests.gateway.io.waits import until
@@ -27,11 +28,10 @@ class FakeRobotSide:
     def __init__(self, session: zenoh.Session, module: VirtualIOModule, loop: asyncio.AbstractEventLoop) -> None:
         self.module = module
         self.targets: asyncio.Queue[dict] = asyncio.Queue()
-        self.publisher = session.declare_publisher("cell/robot/state", congestion_control=zenoh.CongestionControl.BLOCK)
-        self.subscriber = session.declare_subscriber(
-            "cell/robot/target",
-            lambda s: loop.call_soon_threadsafe(self.targets.put_nowait, json.loads(s.payload.to_bytes())),
-        )
+        # counted by the cell clock like the real robot stream: a report in flight keeps the time still
+        self.publisher = CellPublisher(session, "cell/robot/state")
+        self.subscriber = CellSubscriber(session, "cell/robot/target",
+                                         lambda payload: self.targets.put_nowait(json.loads(payload)))
 
     def report(self, seq: int, status: str = "reached", **extra) -> None:
         doc = {"seq": seq, "status": status, "pose_act_mes": list(POSE.as_tuple()), "cell_time": 1.0,
@@ -59,7 +59,8 @@ async def rig():
     robot = FakeRobotSide(robot_session, module, asyncio.get_running_loop())
     # the two Zenoh sessions have met once each side's publisher sees the other's subscriber
     await link.wait_stream_ready()
-    await until(lambda: robot.publisher.matching_status.matching, clock)
+    await until(lambda: robot.publisher.matching, clock)
+    await wait_for_routes()
     states: list[str] = []
     link.machine.after_state_change = [lambda *a, **k: states.append(link.state)]
     yield clock, module, link, robot, states

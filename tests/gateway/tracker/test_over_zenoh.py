@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import time
 
 import numpy as np
 import pytest
@@ -78,8 +79,13 @@ async def test_abort_and_error_over_zenoh(zcell):
 
 async def test_malformed_frames_and_link_recovery_over_zenoh(zcell):
     client, sim, sim_session, config = zcell
-    for junk in (b"\x01", b"\x00" * 100):
-        sim_session.put(config.keys.pdo_in, junk)
+    with client.clock.hold("junk samples in flight"):  # sent outside the counted transports
+        for junk in (b"\x01", b"\x00" * 100):
+            sim_session.put(config.keys.pdo_in, junk)
+        for _ in range(2000):
+            if client.malformed == 2:
+                break
+            await asyncio.to_thread(time.sleep, 0.001)
     sim.silence(8.0)
     while client.online:
         await client.clock.sleep(0.05)
