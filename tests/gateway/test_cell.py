@@ -16,6 +16,8 @@ def test_built_in_config_is_the_documented_default():
     config = load_config()
     assert (config.plc.host, config.plc.port, config.plc.unit_id) == ("127.0.0.1", 5020, 1)
     assert config.plc.word_order is WordOrder.ABCD and config.time_scale == 1.0
+    assert config.clock_mode == "virtual"  # the built-in cell is simulated: paced virtual cell time
+    assert parse_config("").clock_mode == "wall"  # a minimal config is wall time
     assert config.tracker.kind == "simulated" and not config.plc.rtu.enabled
     assert config.tracker.endpoint == "tcp/127.0.0.1:7447" and config.tracker.link["key_prefix"] == "cell"
     assert config.tracker.sim["target_position_mm"] == [1500.0, 1800.0, 700.0]
