@@ -142,7 +142,8 @@ async def run_demo(workdir: Path = Path("var/demo"), out: Printer = print, seed:
             result.calibration = _calibration_truth(cell, sim_world, cal.results)
             _print_calibration(result.calibration, out)
             plan = shipped_plans()[1]
-            for label, world_name in (("good part", None), ("part with deviations", "deviating")):
+            first = "good part" if world == "default" else f"part of world {world}"
+            for label, world_name in ((first, None), ("part with deviations", "deviating")):
                 if world_name:
                     out("\n   The line delivers the next part (simulated: inside diameter 59.6 mm, axis tilted "
                         "1.2 deg, ring 0.15 mm thinner between 200 and 260 deg).")
