@@ -11,6 +11,9 @@
    tracker streaming 250 Hz) and, beside it, a bare Zenoh subscriber process receiving the same
    tracker stream from the gateway's router; after a settling time it samples both processes'
    CPU time (utime + stime from /proc) over the same window and prints them side by side.
+3. The same for the gateway alone: `gateway up` in wall time with the simulated tracker in its
+   own process (`gateway sim tracker`, 250 Hz) and no robot side, beside the bare subscriber on
+   the same stream: what consuming the tracker stream costs the gateway itself.
 
 Nothing here asserts; the figures are for docs/cell-clock.md.
 """
@@ -140,6 +143,47 @@ def idle_cpu(window: float, settle: float) -> None:
     print(f"  {'gateway up (gateway + simulated cell)':<44}{100 * g:>8.1f}   ({g / b:.1f}x the bare subscriber)")
 
 
+def idle_cpu_gateway_only(window: float, settle: float) -> None:
+    """The gateway alone (tracker in its own process, no robot side) beside a bare subscriber."""
+    from tests.conftest import free_tcp_port
+
+    print(f"idle CPU over {window:g} s (gateway up in wall time, simulated tracker in its own process, 250 Hz)")
+    tmp = Path(tempfile.mkdtemp(prefix="cell-clock-"))
+    zport, mport = free_tcp_port(), free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{zport}"
+    config = tmp / "cell.toml"
+    config.write_text(f'[plc]\nport = {mport}\n[tracker]\nkind = "external"\nendpoint = "{endpoint}"\n'
+                      f'[storage]\npath = "{tmp / "gateway.sqlite3"}"\n')
+    tracker = subprocess.Popen([sys.executable, "-m", "gateway", "sim", "tracker", "--endpoint", endpoint], cwd=ROOT,
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    gateway = bare = None
+    try:
+        assert tracker.stdout is not None
+        tracker.stdout.readline()
+        gateway = subprocess.Popen([sys.executable, "-m", "gateway", "up", "--config", str(config)], cwd=ROOT,
+                                   stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        assert gateway.stdout is not None
+        gateway.stdout.readline()
+        bare = subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, endpoint, "cell/tracker/1/pdo/in",
+                                 str(tmp / "frames")], stdout=subprocess.PIPE, text=True)
+        assert bare.stdout is not None
+        bare.stdout.readline()
+        time.sleep(settle)
+        g0, b0, n0 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
+        time.sleep(window)
+        g1, b1, n1 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
+    finally:
+        for p in (gateway, bare, tracker):
+            if p is not None:
+                p.terminate()
+                p.wait(timeout=20)
+    rate = (n1 - n0) / window
+    g, b = (g1 - g0) / window, (b1 - b0) / window
+    print(f"  {'process':<44}{'CPU %':>8}")
+    print(f"  {'bare Zenoh subscriber (same stream)':<44}{100 * b:>8.1f}   ({rate:.0f} frames/s received)")
+    print(f"  {'gateway up (tracker link, PLC server)':<44}{100 * g:>8.1f}   ({g / b:.1f}x the bare subscriber)")
+
+
 def main() -> int:
     sys.path.insert(0, str(ROOT))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -153,6 +197,7 @@ def main() -> int:
             demo_figures(Path(tmp))
     if not args.skip_idle:
         idle_cpu(args.window, args.settle)
+        idle_cpu_gateway_only(args.window, args.settle)
     return 0
 
 
