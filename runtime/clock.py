@@ -53,16 +53,22 @@ class CellGate:
         self.lease_s = lease_s
         self._holds: dict[int, tuple[float, str]] = {}
         self._next_token = 0
+        self._next_put = 0
         #: Arrived messages waiting to be handed over, by the token they were sent with.
         self._mailbox: list[tuple[int, Callable[[Any], None], Any]] = []
         #: Holds and messages dropped because their lease ran out (each was logged).
         self.expired = 0
 
-    def acquire(self, what: str) -> int:
+    def acquire(self, what: str, lease_s: float | None = None) -> int:
         """Hold the time still until `release(token)` (or the lease ends); returns the token."""
         self._next_token += 1
-        self._holds[self._next_token] = (time.monotonic() + self.lease_s, what)
+        self._holds[self._next_token] = (time.monotonic() + (self.lease_s if lease_s is None else lease_s), what)
         return self._next_token
+
+    def next_put_id(self) -> int:
+        """A fresh number for one sent message (it travels with the message)."""
+        self._next_put += 1
+        return self._next_put
 
     def release(self, token: int) -> None:
         """End a hold (unknown or expired tokens are ignored)."""
@@ -169,8 +175,8 @@ class _VirtualTimeSelector(selectors.BaseSelector):
             self._loop.call_soon(gate.deliver_mail)
             return []
         if timeout is None:  # no timer at all: the cell waits for the outside world
-            return self._inner.select(None)
-        return self._loop._advance(timeout, self._inner)
+            return self._sorted(self._inner.select(None))
+        return self._sorted(self._loop._advance(timeout, self._inner))
 
 
 class VirtualTimeLoop(asyncio.SelectorEventLoop):

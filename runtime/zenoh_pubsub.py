@@ -4,8 +4,10 @@ Zenoh delivers a sample on one of its own threads; the subscriber here copies th
 and hands it to the asyncio loop with ``loop.call_soon_threadsafe``, so handlers run on the loop
 like everything else. On a virtual-time loop (runtime.clock) each ``put`` also counts one sample
 in flight for every counted subscriber in this process whose key matches and that the publisher
-can reach (its matching status), and the delivery on the loop ends the count: the cell time does
-not move while a sample is between a publisher and a subscriber of the cell. Subscribers of
+can reach (its matching status), and tags the sample with a put number (an 8-byte attachment);
+its arrival at that subscriber ends exactly that count: the cell time does not move while a
+sample is between a publisher and a subscriber of the cell, and the sample is handed over in the
+order it was sent. Subscribers of
 outside observers (a plant client, a test's spy) are not counted (``counted=False``).
 """
 
@@ -13,7 +15,6 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -68,8 +69,8 @@ class CellSubscriber:
         self._handler = handler
         self._loop = asyncio.get_running_loop()
         self._gate = current_gate() if counted else None
-        #: Hold tokens of samples counted in flight towards this subscriber (oldest first).
-        self._pending: deque[int] = deque()
+        #: Hold tokens of samples counted in flight towards this subscriber, by put number.
+        self._pending: dict[int, int] = {}
         self._closed = False
         try:
             self._subscriber = session.declare_subscriber(key, self._on_sample)
@@ -83,29 +84,39 @@ class CellSubscriber:
         if self._closed or loop.is_closed():
             return
         payload = sample.payload.to_bytes()
+        attachment = sample.attachment
+        put_id = int.from_bytes(attachment.to_bytes(), "little") if attachment is not None else None
         try:
-            loop.call_soon_threadsafe(self._deliver, payload)
+            loop.call_soon_threadsafe(self._deliver, payload, put_id)
         except RuntimeError:  # the loop closed between the check and the call
             pass
 
-    def _deliver(self, payload: bytes) -> None:
-        if self._pending and self._gate is not None:
+    def _deliver(self, payload: bytes, put_id: int | None = None) -> None:
+        token = self._pending.pop(put_id, None) if put_id is not None else None
+        if token is not None and self._gate is not None:
             # Arrived: it no longer holds the time, but it is handed over only once the cell has
             # settled, in the order it was sent (its token), whatever order Zenoh delivered in.
-            token = self._pending.popleft()
             self._gate.release(token)
             self._gate.post(token, self._handle, payload)
-        else:
+        else:  # not counted (an outside publisher, or its count expired): at once
             self._handle(payload)
 
     def _handle(self, payload: bytes) -> None:
         if not self._closed:
             self._handler(payload)
 
-    def expect(self, gate: CellGate) -> None:
-        """Count one sample in flight towards this subscriber (called by the publisher)."""
-        if not self._closed:
-            self._pending.append(gate.acquire(f"Zenoh sample on {self.key}"))
+    def expect(self, gate: CellGate, put_id: int) -> int | None:
+        """Count the sample of put `put_id` in flight towards this subscriber; its hold token."""
+        if self._closed:
+            return None
+        token = self._pending[put_id] = gate.acquire(f"Zenoh sample on {self.key}")
+        return token
+
+    def forget(self, gate: CellGate, put_id: int) -> None:
+        """The put `put_id` failed: release its count."""
+        token = self._pending.pop(put_id, None)
+        if token is not None:
+            gate.release(token)
 
     def close(self) -> None:
         """Undeclare; samples still counted towards it are released."""
@@ -114,8 +125,9 @@ class CellSubscriber:
         self._closed = True
         if self._gate is not None:
             _registry(self._gate).remove(self)
-            while self._pending:
-                self._gate.release(self._pending.popleft())
+            for token in self._pending.values():
+                self._gate.release(token)
+            self._pending.clear()
         try:
             self._subscriber.undeclare()
         except zenoh.ZError:
@@ -164,14 +176,22 @@ class CellPublisher:
     def put(self, payload: bytes | str) -> None:
         """Publish one sample; raises TransportError when Zenoh refuses it."""
         gate = self._gate
+        counted: list[CellSubscriber] = []
+        put_id: int | None = None
         if gate is not None:
             targets = _registry(gate).matching(self.key)
             if targets and (self._matching or self._query_matching()):
-                for subscriber in targets:
-                    subscriber.expect(gate)
+                put_id = gate.next_put_id()
+                counted = [s for s in targets if s.expect(gate, put_id) is not None]
         try:
-            self._publisher.put(payload)
+            if put_id is None:
+                self._publisher.put(payload)
+            else:
+                self._publisher.put(payload, attachment=put_id.to_bytes(8, "little"))
         except zenoh.ZError as exc:
+            if gate is not None and put_id is not None:
+                for subscriber in counted:
+                    subscriber.forget(gate, put_id)
             raise TransportError(f"cannot publish on {self.key}: {exc}") from exc
 
     def close(self) -> None:
@@ -203,7 +223,7 @@ async def wait_for_routes(timeout_wall_s: float = 5.0) -> list[str]:
         return []
     registry = _registry(gate)
     deadline = time.monotonic() + timeout_wall_s
-    token = gate.acquire("Zenoh route set-up")
+    token = gate.acquire("Zenoh route set-up", lease_s=timeout_wall_s + 1.0)
     try:
         while True:
             missing = [p.key for p in registry.publishers if registry.matching(p.key) and not p.matching]

@@ -145,3 +145,73 @@ def test_the_same_seed_gives_the_same_run_on_a_busy_machine(tmp_path):
             b.wait()
     assert len(idle) == 66  # 30 registration poses, then the table plane and the two circles
     assert busy == idle  # every number, every frame byte, every cell time
+
+
+def _zenoh_pair():
+    from runtime.zenoh_session import ZenohEndpoints, loopback, open_session
+    from tests.conftest import free_tcp_port
+
+    port = free_tcp_port()
+    router = open_session(ZenohEndpoints(mode="router", listen=(loopback(port),)))
+    client = open_session(ZenohEndpoints(mode="client", connect=(loopback(port),)))
+    return router, client
+
+
+def test_samples_from_two_publishers_are_handed_over_in_send_order():
+    from runtime.zenoh_pubsub import CellPublisher, CellSubscriber, wait_for_routes
+
+    async def main() -> list[list[bytes]]:
+        router, client = _zenoh_pair()
+        got: list[bytes] = []
+        sub = CellSubscriber(client, "order/**", got.append)
+        far, near = CellPublisher(router, "order/far"), CellPublisher(client, "order/near")
+        await wait_for_routes()
+        rounds = []
+        try:
+            for k in range(10):
+                got.clear()
+                far.put(b"far %d" % k)  # sent first, but over TCP through the router
+                near.put(b"near %d" % k)  # sent second, delivered locally at once
+                await Clock().sleep(0.01)
+                rounds.append(list(got))
+        finally:
+            for entity in (far, near, sub):
+                entity.close()
+            client.close()
+            router.close()
+        return rounds
+
+    rounds = run(main(), virtual=True)
+    assert rounds == [[b"far %d" % k, b"near %d" % k] for k in range(10)]
+
+
+def test_a_count_whose_sample_never_comes_does_not_slow_the_next_ones():
+    from runtime.zenoh_pubsub import CellPublisher, CellSubscriber, wait_for_routes
+
+    async def main() -> tuple[list[tuple[float, bytes]], float, int]:
+        router, client = _zenoh_pair()
+        gate = current_gate()
+        assert gate is not None
+        clock = Clock()
+        got: list[tuple[float, bytes]] = []
+        sub = CellSubscriber(client, "lost/x", lambda p: got.append((clock.now(), p)))
+        pub = CellPublisher(router, "lost/x")
+        await wait_for_routes()
+        try:
+            gate.lease_s = 0.2
+            sub.expect(gate, gate.next_put_id())  # a sample counted in flight that never arrives
+            wall = time.monotonic()
+            for k in range(5):
+                pub.put(b"%d" % k)
+                await clock.sleep(0.01)
+            return got, time.monotonic() - wall, gate.expired
+        finally:
+            pub.close()
+            sub.close()
+            client.close()
+            router.close()
+
+    got, wall, expired = run(main(), virtual=True)
+    assert [p for _, p in got] == [b"0", b"1", b"2", b"3", b"4"]
+    assert expired == 1  # the lost one, once
+    assert wall < 5 * 0.2  # the others were not held up by it, each time (generous bound)
