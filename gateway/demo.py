@@ -32,11 +32,35 @@ Printer = Callable[[str], None]
 
 def free_port() -> int:
     """A free loopback TCP port."""
+    return free_ports(1)[0]
+
+
+#: Listening ports are picked below the kernel's ephemeral range (32768 and up on Linux), where
+#: outgoing connections (a Zenoh client, a Modbus client) take their local ports: a port picked
+#: there could be taken by such a connection before the server binds it.
+LISTEN_PORT_RANGE = (20000, 32768)
+
+
+def free_ports(count: int) -> list[int]:
+    """`count` distinct free loopback TCP ports below the ephemeral range (held open while picked)."""
+    import contextlib
+    import random
     import socket
 
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    rng = random.SystemRandom()
+    with contextlib.ExitStack() as stack:
+        ports: list[int] = []
+        for _ in range(2000):
+            if len(ports) == count:
+                return ports
+            port = rng.randrange(*LISTEN_PORT_RANGE)
+            s = stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_STREAM))
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            ports.append(port)
+    raise RuntimeError(f"no {count} free loopback ports in {LISTEN_PORT_RANGE[0]}..{LISTEN_PORT_RANGE[1] - 1}")
 
 
 #: The demo's simulated tracker streams 5 Hz of cell time, its I/O module is polled every 0.1 s
@@ -53,12 +77,13 @@ DEMO_PLC_POLL_PERIOD_S = 0.1
 def demo_cell(workdir: Path, seed: int = 0, world: str = "default", realtime: bool = False) -> Cell:
     """The built-in cell on free loopback ports, its store under `workdir`."""
     config = load_config()
+    plc_port, zenoh_port, io_port = free_ports(3)
     config = dataclasses.replace(
         config, clock_mode="wall" if realtime else "virtual",
-        plc=dataclasses.replace(config.plc, port=free_port()),
-        tracker=dataclasses.replace(config.tracker, endpoint=f"tcp/127.0.0.1:{free_port()}",
+        plc=dataclasses.replace(config.plc, port=plc_port),
+        tracker=dataclasses.replace(config.tracker, endpoint=f"tcp/127.0.0.1:{zenoh_port}",
                                     sim={**config.tracker.sim, "seed": seed, "rate_hz": DEMO_TRACKER_RATE_HZ}),
-        robot=dataclasses.replace(config.robot, world=world, io={**config.robot.io, "port": free_port(),
+        robot=dataclasses.replace(config.robot, world=world, io={**config.robot.io, "port": io_port,
                                                                        "poll_period_s": DEMO_IO_POLL_PERIOD_S,
                                                                        "heartbeat_period_s": DEMO_HEARTBEAT_PERIOD_S},
                                    seed=seed),

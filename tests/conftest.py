@@ -9,19 +9,17 @@ clock does not count) run on an ordinary loop in wall time.
 from __future__ import annotations
 
 import asyncio
-import socket
 from collections.abc import Callable, Mapping
 
 import pytest
 
+from gateway.demo import free_port
 from runtime.clock import Clock, VirtualTimeLoop
 
 
 def free_tcp_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago (the OS picked it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A TCP port on 127.0.0.1 that was free a moment ago, below the ephemeral range."""
+    return free_port()
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -96,11 +96,9 @@ _channels = itertools.count()
 
 
 def _free_port() -> int:
-    import socket
+    from gateway.demo import free_port
 
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
+    return free_port()
 
 
 async def _run_probe(args: argparse.Namespace, approach_frame: np.ndarray, abc: tuple[float, float, float]) -> int:
