@@ -104,84 +104,83 @@ def demo_figures(tmp: Path) -> None:
           f"largest difference {worst:.3g} (bar: 1e-9)")
 
 
+def _beside_bare_subscriber(gateway: subprocess.Popen, endpoint: str, tmp: Path, window: float, settle: float,
+                            label: str) -> None:
+    """Start a bare subscriber on the tracker stream at `endpoint`; sample both CPUs; print them."""
+    bare = subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, endpoint, "cell/tracker/1/pdo/in",
+                             str(tmp / "frames")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert bare.stdout is not None
+        bare.stdout.readline()
+        time.sleep(settle)
+        g0, b0, n0 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
+        time.sleep(window)
+        g1, b1, n1 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
+    finally:
+        bare.terminate()
+        bare.wait(timeout=20)
+    rate = (n1 - n0) / window
+    g, b = (g1 - g0) / window, (b1 - b0) / window
+    print(f"  {'process':<44}{'CPU %':>8}")
+    print(f"  {'bare Zenoh subscriber (same stream)':<44}{100 * b:>8.1f}   ({rate:.0f} frames/s received)")
+    print(f"  {label:<44}{100 * g:>8.1f}   ({g / b:.1f}x the bare subscriber)")
+
+
+def _start(*argv: str) -> subprocess.Popen:
+    """A `gateway` subprocess, once it has printed its first line (it is up)."""
+    proc = subprocess.Popen([sys.executable, "-m", "gateway", *argv], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+    assert proc.stdout is not None
+    proc.stdout.readline()
+    return proc
+
+
+def _stop(*procs: subprocess.Popen) -> None:
+    for proc in procs:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
 def idle_cpu(window: float, settle: float) -> None:
-    from tests.conftest import free_tcp_port
+    from gateway.cell import default_config_text
+    from gateway.demo import free_ports
 
     print(f"idle CPU over {window:g} s (gateway up, built-in cell, x1; tracker 250 Hz)")
     tmp = Path(tempfile.mkdtemp(prefix="cell-clock-"))
-    zport, mport, ioport = free_tcp_port(), free_tcp_port(), free_tcp_port()
+    zport, mport, ioport = free_ports(3)
     config = tmp / "cell.toml"
-    from gateway.cell import default_config_text
-
     config.write_text(default_config_text()
                       .replace("port = 5020", f"port = {mport}").replace("port = 5021", f"port = {ioport}")
                       .replace("tcp/127.0.0.1:7447", f"tcp/127.0.0.1:{zport}")
                       .replace('path = "var/gateway.sqlite3"', f'path = "{tmp / "gateway.sqlite3"}"'))
-    gateway = subprocess.Popen([sys.executable, "-m", "gateway", "up", "--config", str(config)], cwd=ROOT,
-                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    bare = None
+    gateway = _start("up", "--config", str(config))
     try:
-        assert gateway.stdout is not None
-        gateway.stdout.readline()
-        bare = subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, f"tcp/127.0.0.1:{zport}",
-                                 "cell/tracker/1/pdo/in", str(tmp / "frames")], stdout=subprocess.PIPE, text=True)
-        assert bare.stdout is not None
-        bare.stdout.readline()
-        time.sleep(settle)
-        g0, b0, n0 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
-        time.sleep(window)
-        g1, b1, n1 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
+        _beside_bare_subscriber(gateway, f"tcp/127.0.0.1:{zport}", tmp, window, settle,
+                                "gateway up (gateway + simulated cell)")
     finally:
-        for p in (gateway, bare):
-            if p is not None:
-                p.terminate()
-                p.wait(timeout=20)
-    rate = (n1 - n0) / window
-    g, b = (g1 - g0) / window, (b1 - b0) / window
-    print(f"  {'process':<44}{'CPU %':>8}")
-    print(f"  {'bare Zenoh subscriber (same stream)':<44}{100 * b:>8.1f}   ({rate:.0f} frames/s received)")
-    print(f"  {'gateway up (gateway + simulated cell)':<44}{100 * g:>8.1f}   ({g / b:.1f}x the bare subscriber)")
+        _stop(gateway)
 
 
 def idle_cpu_gateway_only(window: float, settle: float) -> None:
     """The gateway alone (tracker in its own process, no robot side) beside a bare subscriber."""
-    from tests.conftest import free_tcp_port
+    from gateway.demo import free_ports
 
     print(f"idle CPU over {window:g} s (gateway up in wall time, simulated tracker in its own process, 250 Hz)")
     tmp = Path(tempfile.mkdtemp(prefix="cell-clock-"))
-    zport, mport = free_tcp_port(), free_tcp_port()
+    zport, mport = free_ports(2)
     endpoint = f"tcp/127.0.0.1:{zport}"
     config = tmp / "cell.toml"
     config.write_text(f'[plc]\nport = {mport}\n[tracker]\nkind = "external"\nendpoint = "{endpoint}"\n'
                       f'[storage]\npath = "{tmp / "gateway.sqlite3"}"\n')
-    tracker = subprocess.Popen([sys.executable, "-m", "gateway", "sim", "tracker", "--endpoint", endpoint], cwd=ROOT,
-                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    gateway = bare = None
+    tracker = _start("sim", "tracker", "--endpoint", endpoint)
     try:
-        assert tracker.stdout is not None
-        tracker.stdout.readline()
-        gateway = subprocess.Popen([sys.executable, "-m", "gateway", "up", "--config", str(config)], cwd=ROOT,
-                                   stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        assert gateway.stdout is not None
-        gateway.stdout.readline()
-        bare = subprocess.Popen([sys.executable, "-c", BARE_SUBSCRIBER, endpoint, "cell/tracker/1/pdo/in",
-                                 str(tmp / "frames")], stdout=subprocess.PIPE, text=True)
-        assert bare.stdout is not None
-        bare.stdout.readline()
-        time.sleep(settle)
-        g0, b0, n0 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
-        time.sleep(window)
-        g1, b1, n1 = cpu_seconds(gateway.pid), cpu_seconds(bare.pid), int((tmp / "frames").read_text() or 0)
+        gateway = _start("up", "--config", str(config))
+        try:
+            _beside_bare_subscriber(gateway, endpoint, tmp, window, settle, "gateway up (tracker link, PLC server)")
+        finally:
+            _stop(gateway)
     finally:
-        for p in (gateway, bare, tracker):
-            if p is not None:
-                p.terminate()
-                p.wait(timeout=20)
-    rate = (n1 - n0) / window
-    g, b = (g1 - g0) / window, (b1 - b0) / window
-    print(f"  {'process':<44}{'CPU %':>8}")
-    print(f"  {'bare Zenoh subscriber (same stream)':<44}{100 * b:>8.1f}   ({rate:.0f} frames/s received)")
-    print(f"  {'gateway up (tracker link, PLC server)':<44}{100 * g:>8.1f}   ({g / b:.1f}x the bare subscriber)")
+        _stop(tracker)
 
 
 def main() -> int:
