@@ -293,10 +293,6 @@ class Clock:
         return f"{type(self).__name__}({'virtual' if self.virtual else 'wall'})"
 
 
-#: Production name of the same clock (it reads the ordinary loop's wall time).
-RealClock = Clock
-
-
 def current_gate() -> CellGate | None:
     """The running loop's CellGate when it keeps virtual time, else None (call on the loop)."""
     try:
@@ -318,4 +314,4 @@ def run(main: Coroutine[Any, Any, T], *, virtual: bool = False, pace: float | No
         return runner.run(main)
 
 
-__all__ = ["DEFAULT_LEASE_S", "CellGate", "Clock", "RealClock", "VirtualTimeLoop", "current_gate", "new_loop", "run"]
+__all__ = ["DEFAULT_LEASE_S", "CellGate", "Clock", "VirtualTimeLoop", "current_gate", "new_loop", "run"]

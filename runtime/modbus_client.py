@@ -1,8 +1,8 @@
-"""pymodbus clients whose requests the cell clock waits for.
+"""A pymodbus client whose requests the cell clock waits for.
 
-A request travels through the kernel (TCP, or a serial line through socat) where the event loop
-cannot see it; on a virtual-time loop (runtime.clock) each connect and each request therefore
-holds the cell time until its answer (or its error) is back, so a cell-time timeout can only
+A request travels through the kernel where the event loop cannot see it; on a virtual-time loop
+(runtime.clock) each connect and each request therefore holds the cell time until its answer (or
+its error) is back, so a cell-time timeout can only
 fire because the device really did not answer, never because the loop jumped ahead. In wall
 time the hold is a no-op.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Awaitable
 from typing import Any, TypeVar
 
-from pymodbus.client import AsyncModbusSerialClient, AsyncModbusTcpClient
+from pymodbus.client import AsyncModbusTcpClient
 
 from runtime.clock import current_gate
 
@@ -46,19 +46,4 @@ class CellModbusTcpClient(AsyncModbusTcpClient):
         return _held(super().execute(no_response_expected, request), self._what())
 
 
-class CellModbusSerialClient(AsyncModbusSerialClient):
-    """AsyncModbusSerialClient that holds the cell time while a connect or request is under way."""
-
-    def _what(self) -> str:
-        return f"Modbus RTU request on {self.ctx.comm_params.host}"
-
-    async def connect(self) -> bool:
-        """Connect (cell time held)."""
-        return await _held(super().connect(), f"connect: {self._what()}")
-
-    def execute(self, no_response_expected: bool, request: Any) -> Any:
-        """One request (cell time held until the answer)."""
-        return _held(super().execute(no_response_expected, request), self._what())
-
-
-__all__ = ["CellModbusSerialClient", "CellModbusTcpClient"]
+__all__ = ["CellModbusTcpClient"]

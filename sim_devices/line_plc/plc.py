@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pymodbus.pdu import ModbusPDU
 
 from protocol.registers import WordOrder, decode_value, encode_value
-from runtime.clock import Clock, RealClock
+from runtime.clock import Clock
 from runtime.errors import DeviceTimeout, TransportError
 from runtime.modbus_client import CellModbusTcpClient
 from sim_devices.line_plc import addresses as addr
@@ -67,7 +67,7 @@ class SimLinePlc:
     def __init__(self, host: str = "127.0.0.1", port: int = 5020, unit_id: int = 1, clock: Clock | None = None,
                  word_order: WordOrder = WordOrder.ABCD) -> None:
         self.host, self.port, self.unit_id = host, port, unit_id
-        self.clock = clock or RealClock()
+        self.clock = clock or Clock()
         self.word_order = WordOrder(word_order)
         self.client = CellModbusTcpClient(host, port=port, timeout=2, retries=0)
 
