@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -52,11 +53,14 @@ class _Registry:
         return found
 
 
+#: The registry of each virtual-time loop's gate (it goes with its loop).
+_REGISTRIES: weakref.WeakKeyDictionary[CellGate, _Registry] = weakref.WeakKeyDictionary()
+
+
 def _registry(gate: CellGate) -> _Registry:
-    registry = getattr(gate, "zenoh", None)
+    registry = _REGISTRIES.get(gate)
     if registry is None:
-        registry = _Registry()
-        gate.zenoh = registry  # type: ignore[attr-defined]
+        registry = _REGISTRIES[gate] = _Registry()
     return registry
 
 
@@ -180,7 +184,7 @@ class CellPublisher:
         put_id: int | None = None
         if gate is not None:
             targets = _registry(gate).matching(self.key)
-            if targets and (self._matching or self._query_matching()):
+            if targets and self.matching:
                 put_id = gate.next_put_id()
                 counted = [s for s in targets if s.expect(gate, put_id) is not None]
         try:
