@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import heapq
 import itertools
 import logging
 import selectors
@@ -51,7 +50,8 @@ class CellGate:
 
     def __init__(self, lease_s: float = DEFAULT_LEASE_S) -> None:
         self.lease_s = lease_s
-        self._holds: dict[int, tuple[float, str]] = {}
+        #: token -> (wall deadline, what, lease s)
+        self._holds: dict[int, tuple[float, str, float]] = {}
         self._next_token = 0
         self._next_put = 0
         #: Arrived messages waiting to be handed over, by the token they were sent with.
@@ -61,8 +61,9 @@ class CellGate:
 
     def acquire(self, what: str, lease_s: float | None = None) -> int:
         """Hold the time still until `release(token)` (or the lease ends); returns the token."""
+        lease = self.lease_s if lease_s is None else lease_s
         self._next_token += 1
-        self._holds[self._next_token] = (time.monotonic() + (self.lease_s if lease_s is None else lease_s), what)
+        self._holds[self._next_token] = (time.monotonic() + lease, what, lease)
         return self._next_token
 
     def next_put_id(self) -> int:
@@ -81,7 +82,7 @@ class CellGate:
 
     def post(self, token: int, handler: Callable[[Any], None], message: Any) -> None:
         """An arrived message sent under `token`: handed to `handler` once the cell is settled."""
-        heapq.heappush(self._mailbox, (token, handler, message))
+        self._mailbox.append((token, handler, message))
 
     @property
     def has_mail(self) -> bool:
@@ -102,21 +103,17 @@ class CellGate:
         """Wall seconds until the first hold's lease ends (0 when one already has)."""
         if not self._holds:
             return 0.0
-        return max(0.0, min(deadline for deadline, _ in self._holds.values()) - time.monotonic())
+        return max(0.0, min(hold[0] for hold in self._holds.values()) - time.monotonic())
 
     def expire(self) -> None:
         """Drop the holds whose lease has run out, with a warning naming them."""
         now = time.monotonic()
-        for token, (deadline, what) in list(self._holds.items()):
+        for token, (deadline, what, lease) in list(self._holds.items()):
             if deadline <= now:
                 del self._holds[token]
                 self.expired += 1
                 log.warning("cell clock: %s did not complete within %.1f s of wall time; the cell time goes on",
-                            what, self.lease_s)
-
-    def describe(self) -> list[str]:
-        """What holds the time now (for diagnostics)."""
-        return [what for _, what in self._holds.values()]
+                            what, lease)
 
 
 class _VirtualTimeSelector(selectors.BaseSelector):
