@@ -9,6 +9,7 @@ from __future__ import annotations
 import pytest
 
 from gateway.cell import build_cell, parse_config
+from gateway.cell_components import TrackerLink
 from gateway.plc.register_map import ErrorID
 from gateway.simulated_cell import sim_tracker
 from gateway.tracker.config import TrackerLinkConfig
@@ -84,7 +85,6 @@ async def test_an_unconfirmed_command_waits_for_commissioning(commissioned):
 
 
 async def test_a_simulated_tracker_takes_every_command_and_config_names_are_checked():
-    from gateway.cell_components import TrackerLink
 
     config = parse_config("[tracker]\nkind = 'simulated'\n")
     link = TrackerLink(config.tracker, Clock())
@@ -94,3 +94,11 @@ async def test_a_simulated_tracker_takes_every_command_and_config_names_are_chec
     link = TrackerLink(external.tracker, Clock())
     assert [n for n in DEFAULT_PROFILE.commands if link.commissioned(n)] == [
         n for n in DEFAULT_PROFILE.commands if DEFAULT_PROFILE.commands[n].confirmed or n == "SHUTDOWN"]
+
+
+def test_the_release_command_id_is_unconfirmed_but_never_started() -> None:
+    """The source writes CommandID 0x01 on release without naming it: the profile marks it unconfirmed, and the
+    gateway never starts it (it is not among the commands the tracker link sends with CommandControl 0x01)."""
+    assert "commands.NONE" in DEFAULT_PROFILE.unconfirmed
+    assert DEFAULT_PROFILE.command("NONE").code == 0x01
+    assert "NONE" not in TrackerLink.SENT_COMMANDS

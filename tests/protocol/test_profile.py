@@ -79,3 +79,4 @@ def test_profile_with_other_numbering(tmp_path) -> None:
     p = load_profile(path)
     assert p.CommandId.STATIONARY_MEASUREMENT == 0x0A
     assert p.angle_convention is AngleConvention.ELEVATION
+
