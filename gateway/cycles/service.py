@@ -48,7 +48,7 @@ from gateway.positioner.kinematics import HOME, calibrated_model
 from gateway.positioner.moves import PositioningRobotPort
 from gateway.positioner.part_frames import PartFrames, part_frames, to_part
 from gateway.storage import Store
-from protocol.transforms import compose, from_kuka, invert, make_transform, rotate
+from protocol.transforms import compose, from_kuka, invert, rotate
 from runtime.clock import Clock
 from runtime.errors import GatewayError
 
@@ -88,11 +88,6 @@ class CycleOutcome:
     def verdict(self) -> str | None:
         """Inspection verdict: "pass", "fail" or "undecided" (None for a calibration or an aborted run)."""
         return self.summary.get("verdict")
-
-
-def T_dkp_table(dkp_offset_mm: float) -> NDArray[np.float64]:
-    """The table surface frame in the DKP root frame: `dkp_offset_mm` straight up."""
-    return make_transform(np.eye(3), (0.0, 0.0, dkp_offset_mm))
 
 
 @dataclass

@@ -1,11 +1,14 @@
 """The current (or last) run: plan, feature, point k of n, its points against the nominal
 geometry as inline SVG (top view of the part frame) and each feature's checked values.
 
-A point's deviation is measured along its nominal approach direction: the probe-ball centre
-moved one tip radius along the approach (the contact point on a flat or round surface) minus
+A point's deviation is measured along its nominal approach direction: the probe-ball centre at
+the touch (the resting centre less the robot's overtravel, `gateway.metrology.overtravel`, as the
+evaluation takes it) moved one tip radius along the approach (the contact point on a flat or round surface) minus
 the nominal surface point; + means the surface lies farther along the approach than nominal
 (material missing), - nearer. The part frame comes from the run's calibration and the plan's
-fixture, exactly as the measurement service computes it.
+fixture, exactly as the measurement service computes it: a point taken at a positioner pose
+(E1, E2) maps through the part's frame at that pose (`gateway.positioner.part_frames`), so the
+points of every pose land on the same drawing.
 """
 
 from __future__ import annotations
@@ -17,8 +20,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gateway.cycles.plan import InspectionPlan
-from gateway.cycles.service import T_dkp_table
-from protocol.transforms import apply, compose, from_kuka, invert
+from gateway.metrology.overtravel import ball_centre_at_touch
+from gateway.positioner.kinematics import HOME, calibrated_model
+from gateway.positioner.part_frames import PartFrames, part_frames
+from protocol.transforms import apply, from_kuka, invert
 from runtime.errors import InputDataError
 
 if TYPE_CHECKING:
@@ -89,11 +94,11 @@ class RunPlot:
             out["plot_note"] = ("calibration run: registration poses and table touches, no part geometry to draw"
                                 if run.kind == "calibration" else "no plan geometry for this run")
             return out
-        T_part_tracker = self._part_frame(run.calibration, plan)
-        if T_part_tracker is None:
+        frames = self._part_frames(run.calibration, plan)
+        if frames is None:
             out["plot_note"] = f"calibration version {run.calibration} is not stored"
             return out
-        measured = deviations(plan, points, T_part_tracker)
+        measured = deviations(plan, points, frames)
         out["svg"] = svg(plan, measured)
         out["measured"] = [{k: v for k, v in m.items() if k != "xy"} for m in measured]
         return out
@@ -104,7 +109,7 @@ class RunPlot:
             return None
         return service.plans.get(int(number))
 
-    def _part_frame(self, version: int | None, plan: InspectionPlan) -> Any:
+    def _part_frames(self, version: int | None, plan: InspectionPlan) -> PartFrames | None:
         store, service = self.cell.store, self.cell.service
         if version is None or store is None or service is None:
             return None
@@ -114,31 +119,46 @@ class RunPlot:
             if cal is None:
                 return None
             T = cal["transforms"]
-            offset = service.calibration_settings.dkp_offset_mm
-            self._frames[key] = invert(compose(T["T_tracker_dkp"], T_dkp_table(offset), from_kuka(*plan.fixture)))
+            self._frames[key] = part_frames(T, from_kuka(*plan.fixture), service.calibration_settings.dkp_offset_mm,
+                                            calibrated_model(T))
         return self._frames[key]
 
 
-def deviations(plan: InspectionPlan, points: list[dict[str, Any]], T_part_tracker: Any) -> list[dict[str, Any]]:
-    """Each recorded point (latest attempt) with its nominal and its deviation along the approach (mm)."""
+def deviations(plan: InspectionPlan, points: list[dict[str, Any]], frames: PartFrames) -> list[dict[str, Any]]:
+    """Each recorded point (latest attempt) with its nominal and its deviation along the approach (mm), mapped
+    through the part's frame at the positioner pose it was taken at. A point at a turned pose of a calibration
+    without positioner axes cannot be placed and is left out (the service refuses to run such a plan)."""
     latest: dict[tuple[str, int], dict[str, Any]] = {}
+    T_tracker_robot = invert(frames.T_robot_tracker)
     for p in points:
         latest[(p["feature"], p["seq"])] = p
     out = []
     for (feature_name, seq), p in latest.items():
         try:
-            nominal = plan.feature(feature_name).points[seq]
-        except (IndexError, InputDataError):  # a point of a feature the plan does not have: not drawable
+            feature = plan.feature(feature_name)
+        except InputDataError:  # a point of a feature the plan does not have: not drawable
             continue
-        if p["tip_tracker"] is None or tuple((p.get("extra") or {}).get("positioner") or (0.0, 0.0)) != (0.0, 0.0):
-            continue  # the live plot maps through the part frame at E1 = E2 = 0 only (docs/positioner.md)
-        tip = apply(T_part_tracker, np.array([p["tip_tracker"]], dtype=float))[0]
+        count = len(feature.points)  # seq numbers on across the feature's positioner poses
+        if not 0 <= seq < count * len(plan.poses(feature)):
+            continue
+        nominal = feature.points[seq % count]
+        pose = tuple(float(a) for a in (p.get("extra") or {}).get("positioner") or HOME)
+        if p["tip_tracker"] is None or (pose != HOME and frames.model is None):
+            continue
+        at_touch = ball_centre_at_touch(p["tip_tracker"], p.get("robot_tcp"), (p.get("extra") or {}).get("touch_tcp"),
+                                        T_tracker_robot)
+        tip = apply(frames.T_part_tracker(pose), at_touch[None, :])[0]
         contact = tip + plan.tip_radius_mm * nominal.approach
         deviation = float(np.dot(contact - nominal.position, nominal.approach))
         word, _ = band(deviation)
-        out.append({"feature": feature_name, "seq": seq, "deviation_mm": deviation, "band": word,
-                    "xy": (float(contact[0]), float(contact[1]))})
+        out.append({"feature": feature_name, "seq": seq, "positioner": list(pose), "deviation_mm": deviation,
+                    "band": word, "xy": (float(contact[0]), float(contact[1]))})
     return out
+
+
+def _pose_text(measured: dict[str, Any]) -> str:
+    pose = tuple(measured.get("positioner") or HOME)
+    return "" if pose == HOME else f" at E1 {pose[0]:g}, E2 {pose[1]:g} deg"
 
 
 def svg(plan: InspectionPlan, measured: list[dict[str, Any]]) -> str:
@@ -173,7 +193,7 @@ def svg(plan: InspectionPlan, measured: list[dict[str, Any]]) -> str:
         x, y = m["xy"]
         parts.append(f'<circle cx="{sx(x)}" cy="{sy(y)}" r="5" fill="{colour}" class="measured {word}" '
                      f'data-feature="{html.escape(m["feature"])}" data-seq="{m["seq"]}">'
-                     f'<title>{html.escape(m["feature"])} point {m["seq"]}: {m["deviation_mm"]:+.4f} mm ({word})'
-                     f'</title></circle>')
+                     f'<title>{html.escape(m["feature"])} point {m["seq"]}{_pose_text(m)}: '
+                     f'{m["deviation_mm"]:+.4f} mm ({word})</title></circle>')
     parts.append("</svg>")
     return "".join(parts)

@@ -50,13 +50,19 @@ class PartFrames:
         return compose(self.T_robot_tracker, self.T_tracker_part(pose))
 
 
+def T_dkp_table(dkp_offset_mm: float) -> Transform:
+    """The table surface frame in the DKP root frame: `dkp_offset_mm` straight up."""
+    T = np.eye(4)
+    T[2, 3] = dkp_offset_mm
+    return T
+
+
 def part_frames(transforms: dict[str, Transform], T_table_part: Transform, dkp_offset_mm: float,
                 model: PositionerModel | None) -> PartFrames:
     """The part's frames from a stored calibration's transforms and the plan's fixture."""
-    T_dkp_table = np.eye(4)
-    T_dkp_table[2, 3] = dkp_offset_mm
-    return PartFrames(compose(transforms["T_tracker_dkp"], T_dkp_table, T_table_part),
-                      compose(transforms["T_robot_dkp"], T_dkp_table, T_table_part),
+    T_surface = T_dkp_table(dkp_offset_mm)
+    return PartFrames(compose(transforms["T_tracker_dkp"], T_surface, T_table_part),
+                      compose(transforms["T_robot_dkp"], T_surface, T_table_part),
                       invert(transforms["T_tracker_robot"]), T_table_part, model)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from gateway.demo import demo_cell
+from gateway.hmi.plot import RunPlot
 from gateway.metrology import fit_cylinder
 from gateway.positioner.kinematics import calibrated_model, nominal_model
 from gateway.report import write_report
@@ -77,7 +78,8 @@ async def _cycles(tmp_path: Path) -> dict:
         reports = [write_report(cell.store, run_id, tmp_path / f"run-{run_id}.html")
                    for run_id in (calibration.run_id, inspection.run_id)]
         export = cell.store.export_run(inspection.run_id)
-        return {"world": world, "calibration": calibration, "stored": stored, "inspection": inspection,
+        plot = RunPlot(cell).run()  # the HMI's run section after the inspection
+        return {"plot": plot, "world": world, "calibration": calibration, "stored": stored, "inspection": inspection,
                 "features": features, "positionings": cell.service.positioning_robot.positionings,
                 "reports": reports, "export": export}
 
@@ -155,3 +157,26 @@ def test_positioner_calibration_and_a_bore_measured_in_two_poses(tmp_path):
     design_rms = fit_cylinder(part, rings=rings).rms
     print("bore ball-centre cylinder rms: calibrated", calibrated_rms, "design kinematics", design_rms)
     assert design_rms > 3 * calibrated_rms
+
+    # The HMI draws every point of both poses, each through the part's frame at its own pose: a bore
+    # point measured again at (20, 90) lands where the same nominal point did at (0, 0), and the two
+    # deviations from nominal differ only by where the part really sat at the second pose: a rigid
+    # displacement (the DKP-400's 0.1 mm repeatability and the calibration's error at (20, 90)), which
+    # shows around a bore as a + (b + b' z) cos(theta) + (c + c' z) sin(theta), plus the noise of two
+    # touches (each about 0.015 mm: the latch's 0.0146 mm and the tracker's; 0.022 mm for the two).
+    plot = out["plot"]
+    measured = {(m["feature"], m["seq"]): m for m in plot["measured"]}
+    assert len(measured) == 8 + 32 and plot["svg"].count('class="measured') == 40
+    assert "at E1 20, E2 90 deg" in plot["svg"]
+    assert all(measured[("bore", k + 16)]["positioner"] == [20.0, 90.0] for k in range(16))
+    differences = np.array([measured[("bore", k + 16)]["deviation_mm"] - measured[("bore", k)]["deviation_mm"]
+                            for k in range(16)])
+    theta = np.radians(22.5 + 45.0 * (np.arange(16) % 8))
+    z = np.where(np.arange(16) < 8, 10.0, 28.0)
+    shift = np.column_stack([np.ones(16), np.cos(theta), np.sin(theta), z * np.cos(theta), z * np.sin(theta)])
+    residual = differences - shift @ np.linalg.lstsq(shift, differences, rcond=None)[0]
+    rms = float(np.sqrt(np.sum(residual**2) / (16 - 5)))
+    print("HMI deviation at (20, 90) minus at (0, 0), bore points:", differences.min(), differences.max(),
+          "rms after a rigid displacement:", rms)
+    assert np.max(np.abs(differences)) < 0.2
+    assert rms < 2 * 0.022
