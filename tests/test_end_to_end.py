@@ -1,5 +1,6 @@
 """End to end over the real transports: the demo's numbers against the simulated world's truth,
-WATCHDOG loss mid-cycle, and a gateway killed mid-run and restarted.
+WATCHDOG loss mid-cycle, exports that reproduce the stored values. (A gateway killed mid-run and
+restarted: tests/gateway/recovery/test_restart_and_cli.py.)
 
 The simulated line PLC talks Modbus TCP to the gateway, the gateway reaches the simulated
 Automation Interface as a Modbus TCP I/O module, the tracker over Zenoh and the robot (simulated
@@ -9,10 +10,7 @@ KR C4) over EthernetKRL XML on TCP, all on
 
 from __future__ import annotations
 
-import asyncio
 import json
-import os
-import signal
 import sqlite3
 import subprocess
 import sys
@@ -235,44 +233,6 @@ def _start_gateway(config: Path) -> subprocess.Popen:
 def _points(db: Path, run_id: int) -> int:
     with sqlite3.connect(f"file:{db}?mode=ro", uri=True) as con:
         return int(con.execute("SELECT COUNT(*) FROM points WHERE run_id = ?", (run_id,)).fetchone()[0])
-
-
-@pytest.mark.wall_clock  # the gateway runs in its own process; the line PLC here runs in wall time
-async def test_killed_gateway_keeps_every_committed_point_and_marks_the_run_aborted(tmp_path) -> None:
-    config, port = _config_file(tmp_path)
-    db = tmp_path / "gateway.sqlite3"
-    proc = _start_gateway(config)
-    try:
-        from runtime.clock import Clock
-
-        plc = SimLinePlc("127.0.0.1", port, clock=Clock())
-        plc.ready_timeout_s = 120.0
-        async with plc:
-            assert (await plc.run_cycle(10)).done
-            await plc.start_action(11, {"PlanNumber": 1})
-            while _points(db, 2) < 10:
-                await asyncio.sleep(0.05)
-        committed = _points(db, 2)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert Store(db).run(2).status == "running"  # nobody had the chance to close it
-    proc = _start_gateway(config)  # the restart recovers it
-    try:
-        with Store(db) as store:
-            run = store.run(2)
-            assert run.status == "aborted" and "restarted" in run.reason
-            assert len(store.points(2)) >= committed
-            assert store.run(1).status == "done" and store.calibration() is not None
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=90)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            raise AssertionError("gateway up did not stop on SIGTERM: " + "".join(proc.output[-20:])) from None
 
 
 def _export_rows(db: Path, run_id: int) -> list[dict[str, str]]:

@@ -1,5 +1,6 @@
-"""`gateway up` killed mid-run and restarted: the PLC sees Error, ErrorID 320 and the interrupted RunId
-until it acknowledges; `gateway sim fault` rehearses a fault on the running cell from another process.
+"""`gateway up` killed mid-run and restarted: every committed point is kept and the interrupted run
+is marked aborted; the PLC sees Error, ErrorID 320 and the interrupted RunId until it acknowledges;
+`gateway sim fault` rehearses a fault on the running cell from another process.
 
 The gateway runs in its own process (paced virtual time x50); the line PLC here runs in wall time.
 """
@@ -68,6 +69,7 @@ async def test_restart_mid_run_is_reported_until_acknowledged_and_faults_rehears
             await plc.start_action(11, {"PlanNumber": 1})
             while _points(db, 2) < 5:
                 await asyncio.sleep(0.05)
+        committed = _points(db, 2)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     finally:
@@ -85,8 +87,10 @@ async def test_restart_mid_run_is_reported_until_acknowledged_and_faults_rehears
             assert int(await plc.read_value(addr.ERROR_ID, "u16")) == ErrorID.RUN_INTERRUPTED_BY_RESTART
             assert int(await plc.read_value(addr.RUN_ID, "u32")) == 2
             assert await wait_status(plc, {CellStatus.RESTART_UNACKNOWLEDGED}) == CellStatus.RESTART_UNACKNOWLEDGED
-            with Store(db) as store:
+            with Store(db) as store:  # kill -9 lost nothing: every committed point, the calibration and its run
                 assert store.run(2).status == "aborted" and "restarted" in store.run(2).reason
+                assert len(store.points(2)) >= committed
+                assert store.run(1).status == "done" and store.calibration() is not None
             # any other request is answered with 320 and the RunId stays shown
             await plc.start_action(11, {"PlanNumber": 1}, wait_ready=False)
             refused = await plc.finish_action(11)
