@@ -302,6 +302,11 @@ class ZenohTlsConfig:
     router_certificate: str = setting("", path=True)
     #: The router's private key.
     router_private_key: str = setting("", path=True)
+    #: The tracker's certificate (its common name is in [zenoh.acl] tracker): the one `gateway sim tracker` connects
+    #: with to the cell's router ("" = none; `--cert`/`--key` give one on the command line).
+    tracker_certificate: str = setting("", path=True)
+    #: Its private key.
+    tracker_private_key: str = setting("", path=True)
     #: A connecting session checks that the router's certificate names the endpoint's host.
     verify_name_on_connect: bool = True
 
@@ -519,6 +524,8 @@ def _check_zenoh(f: CellFile) -> None:
     if tls is not None:
         if bool(tls.router_certificate) != bool(tls.router_private_key):
             raise ConfigError("[zenoh.tls] router_certificate and router_private_key go together")
+        if bool(tls.tracker_certificate) != bool(tls.tracker_private_key):
+            raise ConfigError("[zenoh.tls] tracker_certificate and tracker_private_key go together")
         if not endpoint.startswith("tls/"):
             raise ConfigError(f"[zenoh.tls] certificates are set but [tracker] endpoint {endpoint!r} is not TLS; "
                               "use endpoint = \"tls/HOST:PORT\"")

@@ -22,7 +22,7 @@ from runtime.clock import Clock
 from runtime.zenoh_session import ZenohEndpoints
 from sim_devices.automation_interface import AutomationInterface
 from sim_devices.tracker import SimTracker, TargetSource
-from sim_devices.tracker.settings import sim_tracker_from_settings, sim_tracker_settings
+from sim_devices.tracker.settings import sim_tracker_from_settings
 from sim_devices.tracker.zenoh_link import sim_tracker_transport
 from sim_devices.world import World, WorldConfig, load_world
 from sim_devices.world.cell import SimCell, build_sim_cell
@@ -30,11 +30,6 @@ from sim_devices.world.cell import SimCell, build_sim_cell
 if TYPE_CHECKING:
     from gateway.cell_components import ZenohSessions
     from gateway.cell_config import CellConfig
-
-
-def check_sim_tracker_settings(values: dict[str, Any]) -> None:
-    """Raise ConfigError when a [sim.tracker] table has a key the simulated tracker does not know."""
-    sim_tracker_settings(values)
 
 
 def sim_tracker(session: zenoh.Session, clock: Clock, link: TrackerLinkConfig, settings: dict[str, Any],

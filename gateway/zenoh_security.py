@@ -98,7 +98,7 @@ def access_control(config: CellConfig) -> dict[str, Any]:
             "rules": rules, "subjects": subjects, "policies": policies}
 
 
-def _tls(zenoh: ZenohConfig, *, listen: bool) -> dict[str, Any]:
+def _tls(zenoh: ZenohConfig, *, listen: bool, identity: tuple[str, str] | None = None) -> dict[str, Any]:
     tls = zenoh.tls
     assert tls is not None
     out: dict[str, Any] = {"root_ca_certificate": tls.root_ca_certificate, "enable_mtls": True,
@@ -109,7 +109,8 @@ def _tls(zenoh: ZenohConfig, *, listen: bool) -> dict[str, Any]:
                               "router_certificate and router_private_key")
         out |= {"listen_certificate": tls.router_certificate, "listen_private_key": tls.router_private_key}
     else:
-        out |= {"connect_certificate": tls.certificate, "connect_private_key": tls.private_key}
+        certificate, key = identity or (tls.certificate, tls.private_key)
+        out |= {"connect_certificate": certificate, "connect_private_key": key}
     for key, path in out.items():
         if isinstance(path, str) and not Path(path).is_file():
             raise ConfigError(f"[zenoh.tls]: {key} {path!r} is not a file (create the certificates with "
@@ -117,11 +118,11 @@ def _tls(zenoh: ZenohConfig, *, listen: bool) -> dict[str, Any]:
     return out
 
 
-def _extra(config: CellConfig, *, router: bool) -> dict[str, str]:
+def _extra(config: CellConfig, *, router: bool, identity: tuple[str, str] | None = None) -> dict[str, str]:
     zenoh = config.zenoh
     extra = {"transport/link/rx/max_message_size": json.dumps(zenoh.limits.max_message_bytes)}
     if zenoh.tls is not None:
-        extra["transport/link/tls"] = json.dumps(_tls(zenoh, listen=router))
+        extra["transport/link/tls"] = json.dumps(_tls(zenoh, listen=router, identity=identity))
         extra["transport/link/protocols"] = json.dumps(["tls"])
         if router and zenoh.acl.enabled:
             extra["access_control"] = json.dumps(access_control(config))
@@ -139,6 +140,56 @@ def gateway_endpoints(config: CellConfig) -> ZenohEndpoints:
     return ZenohEndpoints(mode="client", connect=(config.tracker.endpoint,), extra=_extra(config, router=False))
 
 
+def client_endpoints(config: CellConfig, identity: tuple[str, str] | None = None) -> ZenohEndpoints:
+    """Another client of the cell's router (a tool such as `gateway tracker`): under TLS it presents
+    `identity` (certificate, private key), by default the gateway's own ([zenoh.tls] certificate)."""
+    return ZenohEndpoints(mode="client", connect=(config.tracker.endpoint,),
+                          extra=_extra(config, router=False, identity=identity))
+
+
+#: The [zenoh.tls] certificate and key of each role a tool of the cell may connect as.
+ROLE_CERTIFICATES = {"gateway": ("certificate", "private_key"),
+                     "tracker": ("tracker_certificate", "tracker_private_key")}
+
+
+def role_identity(config: CellConfig, role: str) -> tuple[str, str]:
+    """The (certificate, private key) files [zenoh.tls] names for a role; ConfigError when it names none."""
+    tls = config.zenoh.tls
+    if tls is None:
+        raise ConfigError("the cell has no [zenoh.tls]: its Zenoh sessions are plain TCP, without certificates")
+    cert_key, key_key = ROLE_CERTIFICATES[role]
+    certificate, key = getattr(tls, cert_key), getattr(tls, key_key)
+    if not certificate:
+        raise ConfigError(f"[zenoh.tls] names no {role} certificate: set {cert_key} and {key_key} (the "
+                          f"certificate's common name must be in [zenoh.acl] {role}), or give --cert and --key")
+    return certificate, key
+
+
+def certificate_common_name(path: str) -> str:
+    """The subject common name of a PEM certificate file; ConfigError when it is unreadable."""
+    from cryptography import x509
+    from cryptography.x509.oid import NameOID
+
+    try:
+        cert = x509.load_pem_x509_certificate(Path(path).read_bytes())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"cannot read the certificate {path!r}: {exc}") from None
+    names = cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)
+    return str(names[0].value) if names else ""
+
+
+def check_role(config: CellConfig, role: str, certificate: str) -> str:
+    """The certificate's common name, after checking that [zenoh.acl] grants it `role` (ConfigError if not)."""
+    cn = certificate_common_name(certificate)
+    acl = config.zenoh.acl
+    names: tuple[str, ...] = {"gateway": acl.gateway, "tracker": acl.tracker}[role]
+    if acl.enabled and cn not in names:
+        raise ConfigError(f"the certificate {certificate!r} has common name {cn!r}, which [zenoh.acl] does not grant "
+                          f"the {role} role ({role} = {list(names)}): the router would deny its traffic; use a "
+                          f"{role} certificate or add {cn!r} to [zenoh.acl] {role} (and restart the router)")
+    return cn
+
+
 def router_config_json5(config: CellConfig, listen: tuple[str, ...] | None = None) -> dict[str, Any]:
     """A whole router configuration (for ``zenohd -c`` or another router): mode, listen, TLS, ACL."""
     endpoints = router_endpoints(config, listen)
@@ -153,4 +204,5 @@ def router_config_json5(config: CellConfig, listen: tuple[str, ...] | None = Non
     return doc
 
 
-__all__ = ["CellKeys", "access_control", "gateway_endpoints", "router_config_json5", "router_endpoints"]
+__all__ = ["ROLE_CERTIFICATES", "CellKeys", "access_control", "certificate_common_name", "check_role",
+           "client_endpoints", "gateway_endpoints", "role_identity", "router_config_json5", "router_endpoints"]

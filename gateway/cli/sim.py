@@ -1,12 +1,17 @@
 """`gateway sim DEVICE`: run a simulated device alone until interrupted.
 
-    gateway sim tracker [--config FILE] [--endpoint E]
+    gateway sim tracker [--config FILE] [--endpoint E] [--cert FILE --key FILE] [--seed N]
     gateway sim fault KIND [--duration S] [--config FILE] [--endpoint E]   (gateway/cli/sim_fault.py)
 
-The simulated tracker listens on the endpoint (default tcp/127.0.0.1:7447), prints one JSON
-line with its keys when it is up, and runs until SIGINT/SIGTERM, or until it is shut down by a
-Shutdown command (then it exits 0, as the device ends all communication). A device in its own
-process runs in wall time: cell time is shared only inside one process (runtime.clock).
+The simulated tracker takes the cell's configuration (`--config FILE`, the schema of `gateway up`;
+without it the built-in cell): endpoint, keys and profile from [tracker], noise, rate and target
+from [sim.tracker]. On plain TCP it listens on the endpoint (default tcp/127.0.0.1:7447); on a
+secure cell ([zenoh.tls]) it connects to the cell's router with the tracker's certificate
+([zenoh.tls] tracker_certificate, or --cert/--key), as a real tracker would
+(gateway/cli/tracker_link.py). It prints one JSON line with its keys when it is up, and runs until
+SIGINT/SIGTERM, or until it is shut down by a Shutdown command (then it exits 0, as the device
+ends all communication). A device in its own process runs in wall time: cell time is shared only
+inside one process (runtime.clock).
 """
 
 from __future__ import annotations
@@ -18,8 +23,7 @@ import json
 import signal
 import sys
 
-from gateway.cli.tracker import add_link_options, read_link_file
-from runtime.errors import ConfigError
+from gateway.cli.tracker_link import add_link_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,21 +44,18 @@ def _run_tracker(args: argparse.Namespace) -> int:
 
 
 async def _serve_tracker(args: argparse.Namespace) -> int:
-    from gateway.simulated_cell import check_sim_tracker_settings, sim_tracker
+    from gateway.cli.tracker_link import load_link_config, open_tool_session, tool_session
+    from gateway.simulated_cell import sim_tracker
     from gateway.tracker.config import TrackerLinkConfig
     from runtime.clock import Clock
-    from runtime.zenoh_session import ZenohEndpoints, open_session
 
-    link = read_link_file(args.config)
-    keys_config = TrackerLinkConfig.from_mapping(link.tracker)  # validates prefix / id / profile path
-    check_sim_tracker_settings(link.sim)
-    settings = link.sim if args.seed is None else {**link.sim, "seed": args.seed}
-    endpoint = args.endpoint or link.endpoint
-    try:
-        clock = Clock()
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"bad [sim.tracker] setting: {exc}") from None
-    session = open_session(ZenohEndpoints(listen=(endpoint,)))
+    cell = load_link_config(args)
+    keys_config = TrackerLinkConfig.from_mapping(cell.tracker.link)
+    settings = dict(cell.tracker.sim) if args.seed is None else {**cell.tracker.sim, "seed": args.seed}
+    endpoint = cell.tracker.endpoint
+    tool = tool_session(cell, "tracker", args, listen_plain=True)
+    clock = Clock()
+    session = open_tool_session(cell, tool)
     try:
         sim = sim_tracker(session, clock, keys_config, settings)
     except BaseException:
@@ -67,8 +68,10 @@ async def _serve_tracker(args: argparse.Namespace) -> int:
     try:
         async with sim:
             keys = keys_config.keys
-            print(json.dumps({"sim": "tracker", "endpoint": endpoint, "pdo_in": keys.pdo_in, "pdo_out": keys.pdo_out,
-                              "rate_hz": sim.rate_hz, "cycle_s": sim.period_s}),
+            print(json.dumps({"sim": "tracker", "endpoint": endpoint,
+                              "role": "listens" if tool.endpoints.listen else "connects", "security": tool.security,
+                              "pdo_in": keys.pdo_in, "pdo_out": keys.pdo_out, "rate_hz": sim.rate_hz,
+                              "cycle_s": sim.period_s}),
                   flush=True)
             while not stop.is_set() and not sim.shut_down:
                 with contextlib.suppress(TimeoutError):

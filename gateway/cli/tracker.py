@@ -7,58 +7,22 @@
     gateway tracker sample            # the next valid cyclic sample
 
 Prints JSON; a tracker error or timeout exits non-zero with the decoded reason on stderr.
-Settings come from ``--config FILE`` (TOML, see docs/tracker-link.md) and the options.
-Only one master may drive a tracker at a time: do not use this while a gateway holds the link.
+Settings come from ``--config FILE``, the cell's configuration (the schema of `gateway up`; without
+it the built-in cell): the Zenoh endpoint, [tracker] keys and link settings, and on a secure cell
+[zenoh.tls], whose gateway certificate it connects with (`--cert/--key` another; see
+gateway/cli/tracker_link.py and docs/tracker-link.md). Only one master may drive a tracker at a
+time: do not use this while a gateway holds the link.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import tomllib
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from gateway.cli.common import print_json
+from gateway.cli.tracker_link import add_link_options
 from protocol.stationary import MODE_NAMES, MODES_TEXT
-from runtime.errors import ConfigError
-
-#: Endpoint the simulated tracker listens on and one-shot masters connect to by default.
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
-
-
-@dataclass(frozen=True)
-class LinkFile:
-    """The parts of a tracker-link TOML file: endpoint, [tracker] link settings, [sim.tracker]."""
-
-    endpoint: str = DEFAULT_ENDPOINT
-    tracker: dict[str, Any] = field(default_factory=dict)
-    sim: dict[str, Any] = field(default_factory=dict)
-
-
-def read_link_file(path: str | None) -> LinkFile:
-    """Parse a tracker-link TOML file (None: all defaults); raises ConfigError."""
-    if path is None:
-        return LinkFile()
-    try:
-        data = tomllib.loads(Path(path).read_text("utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigError(f"cannot read tracker config {path}: {exc}") from None
-    unknown = set(data) - {"zenoh", "tracker", "sim"}
-    if unknown:
-        raise ConfigError(f"{path}: unknown section(s) {sorted(unknown)}; use [zenoh], [tracker], [sim.tracker]")
-    zenoh_section = data.get("zenoh", {})
-    endpoint = zenoh_section.get("endpoint", DEFAULT_ENDPOINT)
-    if not isinstance(endpoint, str) or "/" not in endpoint:
-        raise ConfigError(f"{path}: [zenoh] endpoint must look like 'tcp/127.0.0.1:7447', got {endpoint!r}")
-    return LinkFile(endpoint, dict(data.get("tracker", {})), dict(data.get("sim", {}).get("tracker", {})))
-
-
-def add_link_options(parser: argparse.ArgumentParser) -> None:
-    """Options shared by `tracker` and `sim tracker`."""
-    parser.add_argument("--config", help="tracker-link TOML file ([zenoh] endpoint, [tracker], [sim.tracker])")
-    parser.add_argument("--endpoint", help=f"Zenoh endpoint (default {DEFAULT_ENDPOINT})")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -88,18 +52,28 @@ def _run(args: argparse.Namespace) -> int:
 
 
 async def _one_shot(args: argparse.Namespace) -> int:
-    from gateway.tracker import TrackerLinkConfig, open_tracker_client
+    from gateway.cli.tracker_link import load_link_config, open_tool_session, tool_session
+    from gateway.tracker import TrackerCommandError, TrackerLinkConfig, open_tracker_client
+    from gateway.tracker.errors import FailureReason
     from runtime.clock import Clock
-    from runtime.zenoh_session import ZenohEndpoints, open_session
 
-    link = read_link_file(args.config)
-    config = TrackerLinkConfig.from_mapping(link.tracker)
-    endpoint = args.endpoint or link.endpoint
+    cell = load_link_config(args)
+    config = TrackerLinkConfig.from_mapping(cell.tracker.link)
+    tool = tool_session(cell, "gateway", args, listen_plain=False)
     clock = Clock()  # another process: wall time
-    session = open_session(ZenohEndpoints(connect=(endpoint,)))
+    session = open_tool_session(cell, tool)
     try:
         async with open_tracker_client(config, clock, session) as client:
-            await client.wait_ready(args.ready_timeout)
+            try:
+                await client.wait_ready(args.ready_timeout)
+            except TrackerCommandError as exc:
+                if tool.certificate is None or exc.reason is not FailureReason.LINK_OFFLINE:
+                    raise
+                raise TrackerCommandError(exc.command, exc.reason, exc.state, exc.tracker_error,
+                                          detail=f"connected to the router ({tool.security}) but no tracker frame "
+                                                 f"arrived on {config.keys.pdo_in}: is the tracker connected, and "
+                                                 "does the router's access-control list come from this cell's "
+                                                 "config (`gateway zenoh router-config`)?") from None
             result = await _command(client, args)
     finally:
         session.close()
