@@ -322,7 +322,7 @@ async def test_the_documented_secure_example_runs_the_whole_simulated_cell(certs
     the simulated tracker through the ACL (the robot over EthernetKRL) and answers a plant reader."""
     example = (Path(__file__).parents[3] / "docs" / "examples" / "secure_cell.toml").read_text()
     zenoh_port, plc_port, io_port = free_tcp_port(), free_tcp_port(), free_tcp_port()
-    text = (example.replace("var/zenoh-certs/", f"{certs / 'cell'}/")
+    text = (example.replace("../../var/zenoh-certs/", f"{certs / 'cell'}/")
             .replace("tls/127.0.0.1:7447", f"tls/127.0.0.1:{zenoh_port}")
             .replace("port = 5020", f"port = {plc_port}").replace("port = 5021", f"port = {io_port}")
             .replace("port = 54600", f"port = {free_tcp_port()}")
