@@ -198,8 +198,11 @@ async def check_cell(config: CellConfig, timeout_s: float = 3.0, clock: Clock | 
         sessions, devices = None, None
         if config.tracker.kind != "none":
             simulated = config.tracker.kind == "simulated" or config.robot.kind == "simulated"
-            sessions = ZenohSessions(config.tracker.endpoint, simulated)
             try:
+                from gateway.zenoh_security import gateway_endpoints, router_endpoints
+
+                sessions = ZenohSessions(config.tracker.endpoint, simulated,  # TLS and the ACL as `gateway up`
+                                         router_endpoints(config) if simulated else None, gateway_endpoints(config))
                 await sessions.start()
                 stack.push_async_callback(sessions.stop)
                 if simulated:

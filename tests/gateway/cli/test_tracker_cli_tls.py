@@ -37,7 +37,7 @@ def secure_config(certs: Path, port: int) -> str:
                      ("noise = true", "noise = false")):
         assert old in text, old
         text = text.replace(old, new)
-    return text
+    return text + f"\n[plc]\nport = {free_tcp_port()}\n"  # for `gateway check`: a free PLC port
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +85,26 @@ def test_the_sim_tracker_and_the_one_shot_master_meet_through_the_tls_router(sec
     np.testing.assert_allclose(doc["rotation"], T[:3, :3], atol=1e-12)
     assert doc["valid"] and doc["source"] == "stationary"
     assert proc.poll() is None
+
+
+def test_gateway_check_reaches_the_tracker_through_the_tls_router(secure_link, capsys):
+    path, _, _, _, _ = secure_link
+    code, out, _ = run(capsys, "check", "--config", str(path), "--timeout", "5")
+    report = json.loads(out)
+    assert code == 0 and report["ok"] is True, out
+    assert [(d["device"], d["kind"], d["ok"]) for d in report["devices"]] == [("plc", "modbus-tcp", True),
+                                                                              ("tracker", "external", True)]
+    assert report["devices"][1]["seen"]["command_status"] in {"ENTRY", "INITIALIZED"}
+
+
+def test_a_sim_tracker_without_a_tracker_certificate_is_told_where_to_set_one(secure_link, capsys, tmp_path):
+    path, _, _, _, _ = secure_link
+    edited = tmp_path / "no-tracker-cert.toml"
+    edited.write_text("\n".join(line for line in path.read_text().splitlines()
+                                if not line.startswith("tracker_")) + "\n")
+    code, _, err = run(capsys, "sim", "tracker", "--config", str(edited))
+    assert code == 2 and one_line_error(err)
+    assert "[zenoh.tls] names no tracker certificate: set tracker_certificate and tracker_private_key" in err
 
 
 def test_a_certificate_of_another_ca_cannot_connect(secure_link, capsys):

@@ -291,6 +291,8 @@ def test_cli_writes_certificates_that_verify(tmp_path, capsys):
     ("[zenoh.tls]\nroot_ca_certificate = 'a'", "[zenoh.tls] certificate is required"),
     ("[zenoh.tls]\nroot_ca_certificate = 'a'\ncertificate = 'b'\nprivate_key = 'c'\nrouter_certificate = 'd'",
      "go together"),
+    ("[zenoh.tls]\nroot_ca_certificate = 'a'\ncertificate = 'b'\nprivate_key = 'c'\ntracker_private_key = 'd'",
+     "tracker_certificate and tracker_private_key go together"),
     ("[zenoh.tls]\nroot_ca = 'a'", "unknown key 'zenoh.tls.root_ca'; did you mean 'root_ca_certificate'?"),
     ("[zenoh.acl]\ngateway = 'gw'", "[zenoh.acl] gateway must be an array"),
     ("[zenoh.acl]\nplant = ['x']", "unknown key 'zenoh.acl.plant'"),
