@@ -21,7 +21,8 @@ which takes over the three places where a hostile network reaches the stack:
 
 Accepted requests run through pymodbus (`datastore_update` against the SimDevice action hook of
 `ModbusFrontEnd`) one after the other in arrival order, so a pulse written 1 then 0 in two
-pipelined frames is two events in that order.
+pipelined frames is two events in that order (`gateway.plc.modbus_requests`, shared with the
+RTU slave).
 """
 
 from __future__ import annotations
@@ -30,54 +31,50 @@ import asyncio
 import logging
 import ssl
 import struct
-from collections import deque
+from typing import Any
 
-from pymodbus.constants import ExcCodes
-from pymodbus.pdu import ExceptionResponse, ModbusPDU
 from pymodbus.server import ModbusTcpServer
 from pymodbus.server.requesthandler import ServerRequestHandler
 
 from gateway.plc.modbus_access import Address, ConnectionGuard, peer_address
-from gateway.plc.modbus_conformance import Screened, screen_request
+from gateway.plc.modbus_conformance import Screened
+from gateway.plc.modbus_requests import SPANS, ScreenedRequestHandler
 from gateway.plc.modbus_tls import certificate_role, certificate_subject
-from gateway.plc.register_map import Table, table_span
 
 _MBAP = struct.Struct(">HHH")
 #: MBAP length field: unit id + PDU of 1..253 bytes.
 _MIN_LENGTH, _MAX_LENGTH = 2, 254
 _GATEWAY_TARGET_FAILED = 11
 
-SPANS = {t: table_span(t) for t in Table}
+__all__ = ["SPANS", "GuardedModbusServer", "GuardedRequestHandler"]
 
 
-class GuardedRequestHandler(ServerRequestHandler):
+class GuardedRequestHandler(ScreenedRequestHandler):
     """One client connection (see the module docstring)."""
 
     #: Requests of one connection waiting to be served; beyond this the socket is not read until they are.
     max_pending = 8
 
     def __init__(self, owner: GuardedModbusServer) -> None:
-        super().__init__(owner, owner.trace_packet, owner.trace_pdu, owner.trace_connect)
-        self.owner = owner
+        super().__init__(owner)
         self.guard: ConnectionGuard = owner.guard
-        self.peer = "?"
         self.host = ""
         self.role: str | None = None
-        self.may_write = False
         #: True once the client sent one request that passed the screening.
         self.established = False
         self.opened_at = 0.0
         self.last_request_at = 0.0
         self._raw: asyncio.BaseTransport | None = None
         self._stream = bytearray()
-        self._pending: deque[tuple[bool, ModbusPDU]] = deque()
-        self._worker: asyncio.Task | None = None
         self._handshake: asyncio.Task | None = None
         self._idle: asyncio.TimerHandle | None = None
-        self._closed = False
         self._paused = False
         #: False until the client is admitted (and, with TLS, its certificate read): data waits meanwhile.
         self._ready = False
+
+    def record(self, kind: str, message: str, level: int = logging.WARNING, **fields: Any) -> None:
+        """An event of this server (its log line rate-limited by the connection guard)."""
+        self.guard.record(kind, message, level=level, **fields)
 
     # -- connection --------------------------------------------------------------------------------------------
 
@@ -237,61 +234,16 @@ class GuardedRequestHandler(ServerRequestHandler):
         self.last_request_at = self.loop.time()
         front_end = self.owner.front_end
         if front_end.unit_id != 0 and unit != front_end.unit_id:
-            screened = Screened(pdu[0] if pdu else 0, False)
-            self._refuse(tid, unit, screened, _GATEWAY_TARGET_FAILED,
-                         f"request for unit id {unit}; this gateway answers unit id {front_end.unit_id}")
+            self.refuse(tid, unit, Screened(pdu[0] if pdu else 0, False), _GATEWAY_TARGET_FAILED,
+                        f"request for unit id {unit}; this gateway answers unit id {front_end.unit_id}")
             return
-        screened = screen_request(pdu, SPANS, self.may_write)
-        if screened.refusal is not None:
-            self._refuse(tid, unit, screened, screened.refusal.exception, screened.refusal.reason)
-            return
-        request = self.owner.decoder.decode(pdu)
-        if request is None:  # screened, so pymodbus should decode it; never let it guess
-            self._refuse(tid, unit, screened, 3, "request could not be decoded")
-            return
-        request.dev_id, request.transaction_id = unit, tid
-        self.established = True
-        self._queue(True, request)
+        if self.screen_and_queue(tid, unit, pdu):
+            self.established = True
 
-    def _refuse(self, tid: int, unit: int, screened: Screened, code: int, reason: str) -> None:
-        fields = {"peer": self.peer, "function_code": screened.function_code, "exception": code}
-        if screened.address is not None:
-            fields.update(address=screened.address, count=screened.count)
-        self.guard.record("modbus_refused", reason, **fields)
-        response = ExceptionResponse(screened.function_code & 0x7F, code, device_id=unit, transaction=tid)
-        self._queue(False, response)
-
-    def _queue(self, execute: bool, pdu: ModbusPDU) -> None:
-        self._pending.append((execute, pdu))
-        if self._worker is None:
-            self._worker = self.loop.create_task(self._serve(), name=f"modbus {self.peer}")
-
-    async def _serve(self) -> None:
-        try:
-            while self._pending and not self._closed:
-                execute, pdu = self._pending.popleft()
-                if self._paused and len(self._pending) <= self.max_pending // 2 and self.transport:
-                    self._paused = False
-                    self.transport.resume_reading()  # type: ignore[attr-defined]
-                if execute:
-                    response = await self._execute(pdu)
-                    self.send(self.framer.buildFrame(self.trace_pdu(True, response)))
-                else:
-                    self.send(self.framer.buildFrame(pdu))
-        finally:
-            self._worker = None
-
-    async def _execute(self, request: ModbusPDU) -> ModbusPDU:
-        try:
-            response = await request.datastore_update(self.server.context, request.dev_id)
-        except Exception as exc:  # a fault behind the hook answers exception 4, it never ends the server
-            self.guard.record("modbus_internal_error", f"{type(exc).__name__}: {exc} while serving function "
-                              f"{request.function_code} for {self.peer}", level=logging.ERROR, peer=self.peer,
-                              function_code=request.function_code, exception=int(ExcCodes.DEVICE_FAILURE))
-            response = ExceptionResponse(request.function_code, ExcCodes.DEVICE_FAILURE)
-        response.transaction_id = request.transaction_id
-        response.dev_id = request.dev_id
-        return response
+    def _dequeued(self) -> None:
+        if self._paused and len(self._pending) <= self.max_pending // 2 and self.transport:
+            self._paused = False
+            self.transport.resume_reading()  # type: ignore[attr-defined]
 
 
 class GuardedModbusServer(ModbusTcpServer):
