@@ -162,6 +162,11 @@ class RtuRequestHandler(ScreenedRequestHandler):
         """An event, its log line at most once per kind and 10 s of cell time."""
         self.owner.record(kind, message, level=level, **fields)
 
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes received that are not a frame yet (waiting for the rest or for the line's silence)."""
+        return self._deframer.pending
+
     def _addressed(self, unit: int) -> bool:
         own = self.owner.front_end.unit_id
         return unit == BROADCAST or unit == own or (own == 0 and FIRST_UNIT <= unit <= LAST_UNIT)

@@ -8,7 +8,8 @@ UART driver, a USB adapter or a pty sees only roughly. So `RtuDeframer` ends a f
   register map serves, and the fixed-length ones it does not serve): such a frame is taken as
   soon as its last byte is in and its CRC is right, without waiting for the silence;
 - otherwise at the silence (`end_of_frame`, called by the slave's silence timer): the bytes
-  since the last frame are one frame if their CRC is right.
+  since the last frame are one frame if their CRC is right (also when their length is not the
+  one their function code defines: the screening then answers exception 3, as on TCP).
 
 A frame whose CRC is wrong is discarded without an answer (spec 2.5.1.2). At the silence the
 slave resynchronises: it searches the bytes left for a frame (known length, right CRC,
@@ -150,18 +151,21 @@ class RtuDeframer:
 
     @staticmethod
     def _frame_at(buffer: bytearray, i: int, candidate: bool) -> int | None:
-        """Length of a CRC-right frame at offset `i` at the silence (an unknown length runs to the end)."""
+        """Length of a CRC-right frame at offset `i` at the silence.
+
+        Its function's length first; else the silence delimits it (the specification's own rule):
+        the whole rest is the frame, whatever its function defines, so a PDU shorter or longer
+        than its function code's gets the TCP server's answer (exception 3), not silence.
+        """
         if not candidate:
             return None
         view = memoryview(buffer)[i:]
         size = request_length(view)
-        if size is None:
-            if len(view) > 1 and view[1] in _LENGTHS:  # a known function whose byte count is missing
-                return None
-            size = len(view)  # no defined length: the whole rest is the frame
-        if not MIN_FRAME <= size <= min(MAX_FRAME, len(view)):
-            return None
-        return size if crc_ok(view[:size]) else None
+        if size is not None and MIN_FRAME <= size <= min(MAX_FRAME, len(view)) and crc_ok(view[:size]):
+            return size
+        if MIN_FRAME <= len(view) <= MAX_FRAME and crc_ok(view):
+            return len(view)
+        return None
 
     @staticmethod
     def _discard(buffer: bytearray, start: int, end: int) -> Discarded:
@@ -171,5 +175,5 @@ class RtuDeframer:
         if complete:
             reason = "CRC check failed"
         else:
-            reason = "frame incomplete when the line went silent"
+            reason = "incomplete frame or noise when the line went silent"
         return Discarded(end - start, reason)
