@@ -6,13 +6,14 @@ register image and, on a 0 -> 1 write of PlcActionRequest, calls the handshake f
 very request. A pulse written as 1 then 0 in two consecutive requests is two events; no polling
 loop looks for edges. Reads are answered from the register image.
 
-On Modbus TCP and Modbus/TCP Security every request is screened first
-(`gateway.plc.modbus_guard`, `gateway.plc.modbus_conformance`): unsupported function codes,
-bad quantities and values, addresses outside the map and writes from read-only clients never
-reach pymodbus or the hook. Every table is declared over addresses 0..SERVED_RANGE-1 so that
-every request there reaches the hook: the map, not pymodbus, decides what is undefined or
-read-only. On the RTU slave pymodbus frames and decodes the requests itself; the server's
-``trace_pdu`` hook sees every exception response sent, so refusals of the stack are recorded too.
+On Modbus TCP, Modbus/TCP Security and the RTU slave every request is screened first
+(`gateway.plc.modbus_guard`, `gateway.plc.rtu`, both through `gateway.plc.modbus_requests` and
+`gateway.plc.modbus_conformance`): unsupported function codes, bad quantities and values,
+addresses outside the map and writes from read-only clients never reach pymodbus or the hook.
+Every table is declared over addresses 0..SERVED_RANGE-1 so that every request there reaches
+the hook: the map, not pymodbus, decides what is undefined or read-only. The server's
+``trace_pdu`` hook sees every exception response sent, so a refusal of the stack would be
+recorded too.
 """
 
 from __future__ import annotations
