@@ -117,9 +117,12 @@ class ScreenedRequestHandler(ServerRequestHandler):
                     self.send(self.framer.buildFrame(item.pdu))
                     continue
                 response = await self._execute(item.pdu)
+                response.dev_id = item.reply_unit
+                # traced also when it is not sent (a broadcast): the front end pairs the hook's refusals
+                # with the exception responses they produce
+                response = self.trace_pdu(True, response)
                 if item.answer:
-                    response.dev_id = item.reply_unit
-                    self.send(self.framer.buildFrame(self.trace_pdu(True, response)))
+                    self.send(self.framer.buildFrame(response))
         finally:
             self._worker = None
 

@@ -41,7 +41,7 @@ from tests.gateway.plc.test_modbus_conformance import (
 
 BAUD = 115200
 _VALUE = re.compile(r"^\[(\d+)\]:\s+(\S+)", re.MULTILINE)  # one value of mbpoll's output
-NO_ANSWER_S = 0.15  # wall seconds a test waits to be sure no answer comes (the slave answers within ~1 ms)
+NO_ANSWER_S = 0.1  # wall seconds a test waits to be sure no answer comes (the slave answers within ~1 ms)
 
 
 def crc16_modbus(data: bytes) -> bytes:
@@ -283,10 +283,11 @@ async def test_bad_frames_garbage_other_slaves_and_broadcasts(pty_pair, gateway_
             refused = len(cell.events.of_kind("modbus_refused"))
             line.write(rtu(read_action, unit=0))
             line.write(rtu(struct.pack(">BHH", 5, 0, 0x1234), unit=0))
+            line.write(rtu(struct.pack(">BHH", 6, entry("HoldingHandshakeStatus").address, 1), unit=0))  # read-only
             assert await line.no_answer()
             late = cell.events.of_kind("modbus_refused")[refused:]
-            assert [(e.fields["function_code"], e.fields["exception"], e.fields["answered"]) for e in late] == [
-                (3, 1, False), (5, 3, False)]
+            assert [(e.fields["function_code"], e.fields["exception"], e.fields.get("answered")) for e in late] == [
+                (3, 1, False), (5, 3, False), (6, 2, None)]  # the last refused by the register map
             assert cell.image.bits[Table.COIL][0] is False
             assert (await line.exchange(read_pdu(4, REQUEST_COUNT, 3))).data == b"\x06" + bytes(6)
         finally:
