@@ -21,7 +21,8 @@ changes (MODBUS over Serial Line V1.02):
 
 Frame ends are found by length where the function code defines it, else by the line's silence
 of 3.5 character times (`silence_s`; the spec fixes 1.75 ms above 19200 baud), measured in
-wall time by `SilenceTimer`.
+wall time by `SilenceTimer`. A frame of a defined length whose last bytes are missing is given
+up after the silence plus `REST_ALLOWANCE_S`.
 """
 
 from __future__ import annotations
@@ -62,8 +63,15 @@ def silence_s(baudrate: int) -> float:
     return 1.75e-3 if baudrate > 19200 else 3.5 * 11 / baudrate
 
 
+#: How much longer than the silence a frame of a defined length waits for its last bytes. The host
+#: does not see the wire: a USB serial adapter hands bytes over in packets (an FTDI chip when its
+#: 16 ms latency timer runs out), so a gap between two pieces of one frame says nothing about a
+#: gap on the wire. Frames without a defined length (and garbage) end at the silence itself.
+REST_ALLOWANCE_S = 0.05
+
+
 class SilenceTimer:
-    """Calls `silent()` once no byte has arrived for `silence_s` of wall time since the last `restart()`.
+    """Calls `silent()` once no byte has arrived for `silence` (+ the restart's `extra`) of wall time.
 
     The silence is a property of the wire, so it is measured in wall time on either loop:
 
@@ -88,24 +96,26 @@ class SilenceTimer:
         self._thread: threading.Timer | None = None
         self._hold: int | None = None
         self._last = 0.0
+        self._wait = silence
 
     @property
     def armed(self) -> bool:
         """True while a silence is awaited."""
         return self._handle is not None or self._thread is not None
 
-    def restart(self) -> None:
-        """Bytes arrived: the silence starts again now."""
+    def restart(self, extra: float = 0.0) -> None:
+        """Bytes arrived: the silence (plus `extra` seconds) starts again now."""
+        self._wait = self.silence + extra
         if self._gate is None:
             if self._handle is not None:
                 self._handle.cancel()
-            self._handle = self.loop.call_later(self.silence, self._fire)
+            self._handle = self.loop.call_later(self._wait, self._fire)
             return
         self._last = time.monotonic()
         if self._hold is None:
             self._hold = self._gate.acquire(self._what)
         if self._thread is None:
-            self._start_thread(self.silence)
+            self._start_thread(self._wait)
 
     def cancel(self) -> None:
         """Nothing is awaited any more (the buffer is empty, or the slave stops)."""
@@ -137,7 +147,7 @@ class SilenceTimer:
     def _check(self) -> None:
         if self._thread is None:  # cancelled meanwhile
             return
-        remaining = self._last + self.silence - time.monotonic()
+        remaining = self._last + self._wait - time.monotonic()
         if remaining > 0:  # bytes came in while the thread slept
             self._start_thread(remaining)
             return
@@ -180,7 +190,7 @@ class RtuRequestHandler(ScreenedRequestHandler):
         for item in self._deframer.feed(data):
             self._item(item)
         if self._deframer.pending:
-            self._timer.restart()
+            self._timer.restart(REST_ALLOWANCE_S if self._deframer.awaiting_rest else 0.0)
         else:
             self._timer.cancel()
 

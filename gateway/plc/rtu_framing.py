@@ -110,6 +110,15 @@ class RtuDeframer:
         """Bytes received that are not yet a frame (the slave waits for more or for the silence)."""
         return len(self._buffer)
 
+    @property
+    def awaiting_rest(self) -> bool:
+        """True when the bytes received start a frame of a defined length whose last bytes are not in yet."""
+        head = self._buffer
+        if len(head) < 2 or head[1] not in _LENGTHS:
+            return False
+        size = request_length(head)
+        return size is None or len(head) < size <= MAX_FRAME
+
     def feed(self, data: bytes) -> list[Item]:
         """Add received bytes; return the frames complete by their length (in order)."""
         self._buffer += data

@@ -24,7 +24,7 @@ from pymodbus.framer import FramerType
 
 from gateway.cell import RtuConfig, build_cell
 from gateway.plc.register_map import ErrorID, Table, entry
-from gateway.plc.rtu import silence_s
+from gateway.plc.rtu import REST_ALLOWANCE_S, silence_s
 from runtime.clock import Clock
 from tests.conftest import free_tcp_port
 from tests.gateway.plc.helpers import SleepAction, link_config
@@ -258,16 +258,22 @@ async def test_bad_frames_garbage_other_slaves_and_broadcasts(pty_pair, gateway_
             assert (answer.function_code, answer.data) == (6, struct.pack(">HH", action, 3))
             assert cell.events.of_kind("modbus_undecodable")[-1].fields["bytes"] == 5
             # garbage with a silence before the good frame
-            line.write(os.urandom(40).replace(b"\x01", b"\x02"))
+            line.write(bytes(range(0x80, 0xA8)))  # function code 0x81: no defined length
             await asyncio.sleep(20 * silence_s(BAUD))
             assert (await line.exchange(read_action)).data == b"\x02\x00\x03"
             assert len(cell.events.of_kind("modbus_undecodable")) == 3
             # only the first of each kind in 10 s is logged, and never the bytes
             lines = [r.getMessage() for r in gateway_log.records if "modbus_undecodable" in r.getMessage()]
             assert len(lines) == 1 and "0x55" not in lines[0] and "55 03" not in lines[0], lines
-            # a frame in two pieces (no silence between them) is one frame
+            # a frame in two pieces is one frame: without a pause, and with one longer than the silence
+            # (a USB adapter's packets) but shorter than the allowance for the rest of a frame of known length
             whole = rtu(read_action)
             line.write(whole[:3])
+            line.write(whole[3:])
+            assert (await line.answer()).data == b"\x02\x00\x03"
+            line.write(whole[:3])
+            await asyncio.sleep(6 * silence_s(BAUD))
+            assert 6 * silence_s(BAUD) < REST_ALLOWANCE_S
             line.write(whole[3:])
             assert (await line.answer()).data == b"\x02\x00\x03"
             # another slave's request: no answer, no event (other slaves share the line)
@@ -341,7 +347,7 @@ async def test_a_frame_in_pieces_is_not_cut_by_a_jump_of_the_virtual_time(pty_pa
     jump to the silence timer at once; the slave holds the cell time and measures the silence in wall time."""
     gateway_tty, plc_tty = pty_pair
     clock = Clock()
-    baud = 600  # a silence of 64 ms of wall time: socat relays the second piece well within it
+    baud = 600  # a silence of 64 ms of wall time (+ 50 ms for the rest of a frame): socat relays far faster
     cell = rtu_cell(gateway_tty, clock, baudrate=baud)
     async with cell:
         assert clock.virtual
