@@ -368,3 +368,23 @@ async def test_a_frame_in_pieces_is_not_cut_by_a_jump_of_the_virtual_time(pty_pa
             assert (await line.exchange(read_pdu(3, 0, 1))).exception is None
         finally:
             line.close()
+
+
+@pytest.mark.wall_clock
+async def test_unit_id_0_answers_every_slave_address_on_a_point_to_point_line(pty_pair, gateway_log):
+    gateway_tty, plc_tty = pty_pair
+    clock = Clock()
+    cell = rtu_cell(gateway_tty, clock, unit_id=0)
+    async with cell:
+        line = RtuLine(plc_tty, clock)
+        try:
+            for unit in (1, 17, 247):
+                answer = await line.exchange(read_pdu(2, 0, 1), unit=unit)
+                assert (answer.unit, answer.function_code, answer.data) == (unit, 2, b"\x01\x01")
+            line.write(rtu(read_pdu(2, 0, 1), unit=248))  # reserved address
+            line.write(rtu(struct.pack(">BHH", 6, entry("TargetId").address, 2), unit=0))  # broadcast
+            assert await line.no_answer()
+            assert cell.image.words[Table.HOLDING][entry("TargetId").address] == 2
+            assert not cell.events.of_kind("modbus_refused")
+        finally:
+            line.close()
