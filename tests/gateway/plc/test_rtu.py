@@ -125,6 +125,13 @@ class RtuLine:
         await asyncio.sleep(NO_ANSWER_S)
         return not self._buffer
 
+    async def until(self, condition, timeout_s: float = 5.0) -> None:
+        """Wait (wall time) until the slave has handled what was written: on a busy machine socat may
+        relay the bytes later than NO_ANSWER_S."""
+        async with asyncio.timeout(timeout_s):
+            while not condition():
+                await asyncio.sleep(0.01)
+
     def close(self) -> None:
         self._loop.remove_reader(self.serial.fileno())
         self.serial.close()
@@ -249,6 +256,7 @@ async def test_bad_frames_garbage_other_slaves_and_broadcasts(pty_pair, gateway_
             bad[-1] ^= 0x01
             line.write(bytes(bad))
             assert await line.no_answer()
+            await line.until(lambda: cell.events.of_kind("modbus_undecodable"))
             (event,) = cell.events.of_kind("modbus_undecodable")
             assert event.fields["bytes"] == 8 and event.fields["reason"] == "CRC check failed"
             assert (await line.exchange(read_action)).data == b"\x02\x00\x00"  # the write was not executed
@@ -280,6 +288,7 @@ async def test_bad_frames_garbage_other_slaves_and_broadcasts(pty_pair, gateway_
             line.write(rtu(read_action, unit=2))
             line.write(rtu(struct.pack(">BHH", 6, action, 9), unit=247))
             assert await line.no_answer()
+            await line.until(lambda: server.other_units >= 2)
             assert server.other_units == 2
             # broadcast (address 0): a write is executed and never answered
             line.write(rtu(struct.pack(">BHH", 6, arg, 4), unit=0))
@@ -291,6 +300,7 @@ async def test_bad_frames_garbage_other_slaves_and_broadcasts(pty_pair, gateway_
             line.write(rtu(struct.pack(">BHH", 5, 0, 0x1234), unit=0))
             line.write(rtu(struct.pack(">BHH", 6, entry("HoldingHandshakeStatus").address, 1), unit=0))  # read-only
             assert await line.no_answer()
+            await line.until(lambda: len(cell.events.of_kind("modbus_refused")) >= refused + 3)
             late = cell.events.of_kind("modbus_refused")[refused:]
             assert [(e.fields["function_code"], e.fields["exception"], e.fields.get("answered")) for e in late] == [
                 (3, 1, False), (5, 3, False), (6, 2, None)]  # the last refused by the register map
@@ -384,7 +394,7 @@ async def test_unit_id_0_answers_every_slave_address_on_a_point_to_point_line(pt
             line.write(rtu(read_pdu(2, 0, 1), unit=248))  # reserved address
             line.write(rtu(struct.pack(">BHH", 6, entry("TargetId").address, 2), unit=0))  # broadcast
             assert await line.no_answer()
-            assert cell.image.words[Table.HOLDING][entry("TargetId").address] == 2
+            await line.until(lambda: cell.image.words[Table.HOLDING][entry("TargetId").address] == 2)
             assert not cell.events.of_kind("modbus_refused")
         finally:
             line.close()
