@@ -19,6 +19,9 @@ Kinds (the simulated device each acts on; docs/faults.md lists what the gateway 
   (the second pulse lands while Busy and is refused with ErrorID 103; nothing else changes);
 - ``task-crash``: the gateway's Automation Interface heartbeat task dies (rehearses a gateway bug:
   a component task dying; the fault reset restarts the robot side);
+- ``deviating-part``: the line seats the deviating part of ``sim_devices/worlds/deviating.toml``
+  (SPEC 6.2, a part that fails its inspection) with a new placement draw; the configured world's
+  part comes back when the fault ends (a part is changed only while the gateway is not Busy);
 - ``clear``: end every active fault now.
 """
 
@@ -38,6 +41,7 @@ from runtime.errors import GatewayError
 
 if TYPE_CHECKING:
     from gateway.cell import Cell
+    from sim_devices.world import World
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +67,7 @@ FAULT_KINDS: dict[str, FaultKind] = {k.name: k for k in (
     FaultKind("probe-no-touch", 30.0, "the robot's probing moves ignore HALT (the probe never touches)"),
     FaultKind("plc-double-pulse", 0.0, "a second PLC pulses PlcActionRequest twice (the second pulse while Busy)"),
     FaultKind("task-crash", 0.0, "the gateway's Automation Interface heartbeat task dies (a component task dying)"),
+    FaultKind("deviating-part", 0.0, "the line seats the deviating part (a part that fails its inspection)"),
     FaultKind("clear", 0.0, "end every active fault now"),
 )}
 
@@ -157,6 +162,8 @@ class FaultInjector:
             self.history.append((now, kind, 0.0))
             return {"kind": kind, "applied_at": now, "until": None, "effect": effect}
         duration = spec.default_duration_s if duration_s is None else duration_s
+        if kind == "deviating-part" and self.cell.image.get("Busy"):
+            raise FaultError("deviating-part: the line changes the part between cycles; the gateway is Busy")
         self._end(kind)  # a repeated fault restarts its duration
         end = self._start(kind)
         timer = None if duration == 0 else asyncio.get_running_loop().create_task(
@@ -224,7 +231,22 @@ class FaultInjector:
         if kind == "probe-no-touch":
             sim.robot.ignore_halt = True
             return lambda: setattr(sim.robot, "ignore_halt", False)
+        if kind == "deviating-part":
+            return self._seat_deviating_part(sim.world)
         raise FaultError(f"fault kind {kind!r} has no effect defined")  # pragma: no cover - FAULT_KINDS is closed
+
+    def _seat_deviating_part(self, world: World) -> Callable[[], None]:
+        """The line changes the part on the table (between cycles only: never under the probe)."""
+        from sim_devices.world import load_world
+
+        configured = world.config
+        world.replace_part(load_world("deviating"))
+
+        def seat_configured_part() -> None:
+            if self.cell.image.get("Busy"):
+                log.warning("the configured part comes back while the gateway is Busy (the cycle measures both)")
+            world.replace_part(configured)
+        return seat_configured_part
 
     def _crash_task(self) -> str:
         robot = self.cell.robot

@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -25,6 +26,7 @@ from gateway.st.rehearsal import DEFAULT_PROGRAM_DIR, load_line_program, rehears
 from gateway.storage import Store
 from runtime.modbus_client import CellModbusTcpClient
 from sim_devices.world import load_world
+from sim_devices.world.config import PartConfig
 from tests.test_end_to_end import _config_file, _points, _start_gateway
 
 ERR_PLC_TIMEOUT, ERR_PLC_TRANSFER = 0xF001, 0xF002
@@ -32,6 +34,8 @@ ERR_PLC_TIMEOUT, ERR_PLC_TRANSFER = 0xF001, 0xF002
 SHIPPED_CYCLE_TIMEOUT_S = 1860.0
 #: the timeout FB_GatewayAction had before: shorter than every cycle
 OLD_TIMEOUT_S = 120.0
+#: nVerdict of a good part: 1 pass, or 3 undecided (a value within its expanded uncertainty of a limit)
+GOOD_PART = (1, 3)
 
 
 @pytest.mark.timeout(600)  # 1180 s of cell time: about 40 s of wall time idle, several times that when loaded
@@ -47,22 +51,35 @@ async def test_calibration_and_both_inspections_run_to_done_through_the_st_progr
         runs = {r.id: r for r in cell.store.runs()}
 
     for result in (calibration, good, bad):
-        assert result.done and not result.error and result.error_id == 0 and result.plc_error is None, result
         assert OLD_TIMEOUT_S < result.cell_time_s < SHIPPED_CYCLE_TIMEOUT_S  # T#120S would have given up
-        assert result.outputs["xGatewayAlive"] and result.modbus_failures == 0
         assert result.scans >= result.cell_time_s / 0.01 - 1  # a scan every 10 ms of cell time
-    c, g, b = (r.outputs for r in (calibration, good, bad))
-    assert [c["nRunId"], g["nRunId"], b["nRunId"]] == [1, 2, 3]
+    g = _calibration_good_and_bad_part(calibration.as_json(), good.as_json(), bad.as_json(), bad_part)
     assert [runs[i].status for i in (1, 2, 3)] == ["done", "passed", "failed"]
-    assert (c["nVerdict"], g["nVerdict"], b["nVerdict"]) == (1, 1, 2)
-    assert (g["xPartOk"], b["xPartOk"]) == (True, False)
-    assert 0 < c["rCalibResidualRms"] < 0.1  # robot repeatability 0.04 mm + tracker noise
+    assert g["nVerdict"] == 1 and g["xPartOk"]  # one loop, one seed: the same numbers every run
+
+
+def _calibration_good_and_bad_part(calibration: dict, good: dict, bad: dict, bad_part: PartConfig) -> dict:
+    """Check what `gateway plc run` printed for a calibration, a good (default world) and a bad part
+    (runs 1, 2, 3) against the simulated world's truth; returns the good part's programme outputs."""
+    for result in (calibration, good, bad):
+        assert result["done"] and not result["error"] and result["error_id"] == 0, result
+        assert result["plc_error"] is None and result["modbus_failures"] == 0, result
+        assert result["outputs"]["xGatewayAlive"]
+    c, g, b = (r["outputs"] for r in (calibration, good, bad))
+    assert [c["nRunId"], g["nRunId"], b["nRunId"]] == [1, 2, 3]
+    assert c["nVerdict"] == 1 and 0 < c["rCalibResidualRms"] < 0.1  # robot repeatability 0.04 mm + tracker noise
+    # the good part is not failed: passed, or undecided where a value's U reaches a limit (ISO 14253-1)
+    assert g["nVerdict"] in GOOD_PART
+    assert (g["xPartOk"], g["xPartUndecided"]) == (g["nVerdict"] == 1, g["nVerdict"] == 3)
+    assert (b["nVerdict"], b["xPartOk"]) == (2, False)
     # the floats the ST decoded from the registers, against the simulated world's truth
-    assert g["rDiameter"] == pytest.approx(60.0, abs=0.02)
-    assert g["rAxisAngle"] < 0.1 and g["rThicknessMin"] == pytest.approx(2.0, abs=0.05)
+    good_part = load_world("default").part
+    assert g["rDiameter"] == pytest.approx(good_part.cylinder_inner_diameter, abs=0.02)
+    assert g["rAxisAngle"] < 0.1 and g["rThicknessMin"] == pytest.approx(good_part.ring_thickness, abs=0.05)
     assert b["rDiameter"] == pytest.approx(bad_part.cylinder_inner_diameter, abs=0.02)
     assert b["rAxisAngle"] == pytest.approx(bad_part.cylinder_tilt_deg, abs=0.1)
     assert b["rThicknessMin"] == pytest.approx(bad_part.ring_thickness - bad_part.thinning, abs=0.05)
+    return g
 
 
 async def test_refused_requests_end_with_the_gateways_error_id(tmp_path) -> None:
@@ -145,32 +162,64 @@ def _finish(proc: subprocess.Popen, timeout: float) -> tuple[int, dict]:
     return proc.returncode, json.loads(out)
 
 
+def _paced_cell_config(tmp_path: Path) -> tuple[Path, int]:
+    """tests.test_end_to_end's `gateway up` configuration, as fast as the simulated cell computes
+    (docs/plc-runtime.md, "Against `gateway up`"): paced x100, which it reaches only while
+    quiescent; the Automation Interface lines in-process ([io] backend "virtual") instead of its
+    Modbus I/O module polled every 2-10 ms of cell time (that link is tested by the other
+    end-to-end tests); no idle disconnect, as 60 cell seconds are 0.6 s of wall time at x100."""
+    config, port = _config_file(tmp_path)
+    text = config.read_text()
+    for old, new in (("time_scale = 50.0", "time_scale = 100.0"), ('backend = "modbus"', 'backend = "virtual"'),
+                     ("idle_timeout_s = 60.0", "idle_timeout_s = 0.0")):
+        assert old in text
+        text = text.replace(old, new)
+    config.write_text(text)
+    return config, port
+
+
 @pytest.mark.wall_clock  # `gateway up` and `gateway plc run` are processes of their own, in wall time
-@pytest.mark.timeout(600)  # a calibration in wall time at x50: on a loaded machine the cell keeps about x15
-def test_gateway_plc_run_against_gateway_up_and_a_gateway_killed_mid_run(tmp_path) -> None:
-    config, port = _config_file(tmp_path)  # the built-in cell paced at 50 cell seconds per wall second
+@pytest.mark.timeout(900)  # four cycles, about 30 s of wall time idle; a loaded machine keeps a fraction of that
+def test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_it_killed(tmp_path) -> None:
+    config, port = _paced_cell_config(tmp_path)
     db = tmp_path / "gateway.sqlite3"
     gateway = _start_gateway(config)
     interrupted = None
     try:
-        rc, calibration = _finish(_plc_run(port, "--action", "10"), 300)
-        assert rc == 0 and calibration["done"] and calibration["outputs"]["nRunId"] == 1, calibration
+        calibration = _done(_plc_run(port, "--action", "10"))
+        good = _done(_plc_run(port, "--action", "11", "--plan", "1"))
+        # the line seats the deviating part (SPEC 6.2) in the running cell, between two cycles
+        seated = subprocess.run([sys.executable, "-m", "gateway", "sim", "fault", "deviating-part",
+                                 "--config", str(config), "--timeout", "60"],
+                                capture_output=True, text=True, timeout=120)
+        assert seated.returncode == 0 and json.loads(seated.stdout)["kind"] == "deviating-part", seated.stderr
+        bad = _done(_plc_run(port, "--action", "11", "--plan", "1"))
         interrupted = _plc_run(port, "--action", "11", "--plan", "1")
-        deadline = time.monotonic() + 120
-        while _points(db, 2) < 5:
+        deadline = time.monotonic() + 300
+        while _points(db, 4) < 5:
             assert time.monotonic() < deadline and interrupted.poll() is None
             time.sleep(0.05)
         os.kill(gateway.pid, signal.SIGKILL)
         gateway.wait(timeout=30)
-        rc, killed = _finish(interrupted, 60)
+        rc, killed = _finish(interrupted, 120)
     finally:
         if gateway.poll() is None:
             gateway.kill()
         if interrupted is not None and interrupted.poll() is None:
             interrupted.kill()
+    _calibration_good_and_bad_part(calibration, good, bad, load_world("deviating").part)
     assert rc == 1 and not killed["done"] and killed["error"], killed
     assert (killed["plc_error"], killed["plc_error_name"], killed["error_id"]) == (ERR_PLC_TRANSFER,
                                                                                    "ERR_PLC_TRANSFER", 0)
     assert killed["modbus_failures"] >= 1 and killed["outputs"]["nErrorID"] == ERR_PLC_TRANSFER
     with Store(db) as store:
-        assert store.run(2).status == "running"  # the gateway died before it could close the run
+        assert store.run(2).status in ("passed", "undecided")
+        assert [store.run(i).status for i in (1, 3)] == ["done", "failed"]
+        assert len(store.points(2)) == len(store.points(3)) == 48  # plan 1, every point of both parts
+        assert store.run(4).status == "running"  # the gateway died before it could close the run
+
+
+def _done(proc: subprocess.Popen) -> dict:
+    rc, result = _finish(proc, 600)
+    assert rc == 0, result
+    return result
