@@ -26,7 +26,6 @@ from gateway.st.rehearsal import DEFAULT_PROGRAM_DIR, load_line_program, rehears
 from gateway.storage import Store
 from runtime.modbus_client import CellModbusTcpClient
 from sim_devices.world import load_world
-from sim_devices.world.config import PartConfig
 from tests.test_end_to_end import _config_file, _points, _start_gateway
 
 ERR_PLC_TIMEOUT, ERR_PLC_TRANSFER = 0xF001, 0xF002
@@ -46,21 +45,19 @@ async def test_calibration_and_both_inspections_run_to_done_through_the_st_progr
         calibration = await rehearse("127.0.0.1", port, 10, clock=cell.clock)
         good = await rehearse("127.0.0.1", port, 11, 1, clock=cell.clock)
         cell.devices.world.replace_part(load_world("deviating"))
-        bad_part = cell.devices.world.config.part
         bad = await rehearse("127.0.0.1", port, 11, 1, clock=cell.clock)
-        runs = {r.id: r for r in cell.store.runs()}
-
+        _calibration_good_and_bad_part(calibration.as_json(), good.as_json(), bad.as_json(), cell.store)
+        g = good.outputs
     for result in (calibration, good, bad):
         assert OLD_TIMEOUT_S < result.cell_time_s < SHIPPED_CYCLE_TIMEOUT_S  # T#120S would have given up
         assert result.scans >= result.cell_time_s / 0.01 - 1  # a scan every 10 ms of cell time
-    g = _calibration_good_and_bad_part(calibration.as_json(), good.as_json(), bad.as_json(), bad_part)
-    assert [runs[i].status for i in (1, 2, 3)] == ["done", "passed", "failed"]
     assert g["nVerdict"] == 1 and g["xPartOk"]  # one loop, one seed: the same numbers every run
 
 
-def _calibration_good_and_bad_part(calibration: dict, good: dict, bad: dict, bad_part: PartConfig) -> dict:
-    """Check what `gateway plc run` printed for a calibration, a good (default world) and a bad part
-    (runs 1, 2, 3) against the simulated world's truth; returns the good part's programme outputs."""
+def _calibration_good_and_bad_part(calibration: dict, good: dict, bad: dict, store: Store) -> None:
+    """Check what `gateway plc run` printed for a calibration, a good part (the default world's)
+    and a bad part (the deviating world's), runs 1, 2, 3 of `store`, against the store and the
+    simulated world's truth."""
     for result in (calibration, good, bad):
         assert result["done"] and not result["error"] and result["error_id"] == 0, result
         assert result["plc_error"] is None and result["modbus_failures"] == 0, result
@@ -72,14 +69,25 @@ def _calibration_good_and_bad_part(calibration: dict, good: dict, bad: dict, bad
     assert g["nVerdict"] in GOOD_PART
     assert (g["xPartOk"], g["xPartUndecided"]) == (g["nVerdict"] == 1, g["nVerdict"] == 3)
     assert (b["nVerdict"], b["xPartOk"]) == (2, False)
-    # the floats the ST decoded from the registers, against the simulated world's truth
-    good_part = load_world("default").part
-    assert g["rDiameter"] == pytest.approx(good_part.cylinder_inner_diameter, abs=0.02)
-    assert g["rAxisAngle"] < 0.1 and g["rThicknessMin"] == pytest.approx(good_part.ring_thickness, abs=0.05)
-    assert b["rDiameter"] == pytest.approx(bad_part.cylinder_inner_diameter, abs=0.02)
-    assert b["rAxisAngle"] == pytest.approx(bad_part.cylinder_tilt_deg, abs=0.1)
-    assert b["rThicknessMin"] == pytest.approx(bad_part.ring_thickness - bad_part.thinning, abs=0.05)
-    return g
+    assert store.run(1).status == "done" and store.run(3).status == "failed"
+    assert store.run(2).status == {1: "passed", 3: "undecided"}[g["nVerdict"]]
+    for run_id, outputs, part in ((2, g, load_world("default").part), (3, b, load_world("deviating").part)):
+        stored = {r["name"]: r for r in store.results(run_id)}
+        # the floats the ST decoded from the registers are the stored values (float32 on the wire)
+        for name, var in (("diameter", "rDiameter"), ("axis_angle", "rAxisAngle"), ("thickness_min", "rThicknessMin")):
+            assert outputs[var] == pytest.approx(stored[name]["actual"], rel=1e-6, abs=1e-6), name
+        for name, var in (("diameter", "rDiameterU"), ("axis_angle", "rAxisAngleU")):
+            assert outputs[var] == pytest.approx(stored[name]["expanded"], rel=1e-6), name
+        # against the simulated world's truth, as tests/test_end_to_end.py on the full cell: within 1.5 U
+        # (3 sigma); the angle is a magnitude, noise only adds to it
+        assert abs(outputs["rDiameter"] - part.cylinder_inner_diameter) <= 1.5 * outputs["rDiameterU"]
+        assert abs(outputs["rAxisAngle"] - part.cylinder_tilt_deg) <= 1.5 * outputs["rAxisAngleU"]
+        # the thinnest of the ring's points: each point's thickness has U about 0.04 mm (k = 2), and the
+        # minimum of them lies below the truth by about 1.7 sigma, by 4 sigma at most
+        thinnest = part.ring_thickness - part.thinning
+        assert thinnest - 2 * stored["thickness_min"]["expanded"] < outputs["rThicknessMin"] < thinnest + 0.03
+    failed = {r["name"] for r in store.results(3) if r["passed"] is False}
+    assert failed == {"axis_angle", "thickness_min"}  # tilted 1.2 deg (tolerance 1), a 1.85 mm segment (2 -0.1)
 
 
 async def test_refused_requests_end_with_the_gateways_error_id(tmp_path) -> None:
@@ -207,14 +215,12 @@ def test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_
             gateway.kill()
         if interrupted is not None and interrupted.poll() is None:
             interrupted.kill()
-    _calibration_good_and_bad_part(calibration, good, bad, load_world("deviating").part)
     assert rc == 1 and not killed["done"] and killed["error"], killed
     assert (killed["plc_error"], killed["plc_error_name"], killed["error_id"]) == (ERR_PLC_TRANSFER,
                                                                                    "ERR_PLC_TRANSFER", 0)
     assert killed["modbus_failures"] >= 1 and killed["outputs"]["nErrorID"] == ERR_PLC_TRANSFER
     with Store(db) as store:
-        assert store.run(2).status in ("passed", "undecided")
-        assert [store.run(i).status for i in (1, 3)] == ["done", "failed"]
+        _calibration_good_and_bad_part(calibration, good, bad, store)
         assert len(store.points(2)) == len(store.points(3)) == 48  # plan 1, every point of both parts
         assert store.run(4).status == "running"  # the gateway died before it could close the run
 
