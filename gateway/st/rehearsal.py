@@ -26,7 +26,8 @@ from gateway.st.modbus_block import ModbusClientBinding
 from gateway.st.program import ProgramInstance
 from runtime.clock import Clock
 
-#: The shipped line programme.
+#: The shipped line programme: plc_programs/ lies beside gateway/, in the checkout and in site-packages
+#: (package data of the wheel, pyproject.toml).
 DEFAULT_PROGRAM_DIR = Path(__file__).resolve().parents[2] / "plc_programs" / "iec61131"
 #: ErrorID values from here up are the PLC programme's own (ERR_PLC_*), below are the gateway's.
 PLC_ERROR_BASE = 0xF000
