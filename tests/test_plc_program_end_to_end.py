@@ -37,57 +37,60 @@ OLD_TIMEOUT_S = 120.0
 GOOD_PART = (1, 3)
 
 
-@pytest.mark.timeout(600)  # 1180 s of cell time: about 40 s of wall time idle, several times that when loaded
-async def test_calibration_and_both_inspections_run_to_done_through_the_st_programme(tmp_path) -> None:
+@pytest.mark.timeout(600)  # 780 s of cell time: about 16 s of wall time idle, several times that when loaded
+async def test_calibration_and_a_good_part_run_to_done_through_the_st_programme(tmp_path) -> None:
+    # the bad part: test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_it_killed
     cell = demo_cell(tmp_path)
     async with cell:
         port = cell.config.plc.port
         calibration = await rehearse("127.0.0.1", port, 10, clock=cell.clock)
         good = await rehearse("127.0.0.1", port, 11, 1, clock=cell.clock)
-        cell.devices.world.replace_part(load_world("deviating"))
-        bad = await rehearse("127.0.0.1", port, 11, 1, clock=cell.clock)
-        _calibration_good_and_bad_part(calibration.as_json(), good.as_json(), bad.as_json(), cell.store)
-        g = good.outputs
-    for result in (calibration, good, bad):
+        _calibration_done(calibration.as_json(), cell.store)
+        outputs = _part_done(good.as_json(), cell.store, 2, "default")
+        assert (outputs["nVerdict"], outputs["xPartOk"]) == (1, True)  # one loop, one seed: the same every run
+        assert cell.store.run(2).status == "passed"
+    for result in (calibration, good):
         assert OLD_TIMEOUT_S < result.cell_time_s < SHIPPED_CYCLE_TIMEOUT_S  # T#120S would have given up
         assert result.scans >= result.cell_time_s / 0.01 - 1  # a scan every 10 ms of cell time
-    assert g["nVerdict"] == 1 and g["xPartOk"]  # one loop, one seed: the same numbers every run
 
 
-def _calibration_good_and_bad_part(calibration: dict, good: dict, bad: dict, store: Store) -> None:
-    """Check what `gateway plc run` printed for a calibration, a good part (the default world's)
-    and a bad part (the deviating world's), runs 1, 2, 3 of `store`, against the store and the
-    simulated world's truth."""
-    for result in (calibration, good, bad):
-        assert result["done"] and not result["error"] and result["error_id"] == 0, result
-        assert result["plc_error"] is None and result["modbus_failures"] == 0, result
-        assert result["outputs"]["xGatewayAlive"]
-    c, g, b = (r["outputs"] for r in (calibration, good, bad))
-    assert [c["nRunId"], g["nRunId"], b["nRunId"]] == [1, 2, 3]
-    assert c["nVerdict"] == 1 and 0 < c["rCalibResidualRms"] < 0.1  # robot repeatability 0.04 mm + tracker noise
-    # the good part is not failed: passed, or undecided where a value's U reaches a limit (ISO 14253-1)
-    assert g["nVerdict"] in GOOD_PART
-    assert (g["xPartOk"], g["xPartUndecided"]) == (g["nVerdict"] == 1, g["nVerdict"] == 3)
-    assert (b["nVerdict"], b["xPartOk"]) == (2, False)
-    assert store.run(1).status == "done" and store.run(3).status == "failed"
-    assert store.run(2).status == {1: "passed", 3: "undecided"}[g["nVerdict"]]
-    for run_id, outputs, part in ((2, g, load_world("default").part), (3, b, load_world("deviating").part)):
-        stored = {r["name"]: r for r in store.results(run_id)}
-        # the floats the ST decoded from the registers are the stored values (float32 on the wire)
-        for name, var in (("diameter", "rDiameter"), ("axis_angle", "rAxisAngle"), ("thickness_min", "rThicknessMin")):
-            assert outputs[var] == pytest.approx(stored[name]["actual"], rel=1e-6, abs=1e-6), name
-        for name, var in (("diameter", "rDiameterU"), ("axis_angle", "rAxisAngleU")):
-            assert outputs[var] == pytest.approx(stored[name]["expanded"], rel=1e-6), name
-        # against the simulated world's truth, as tests/test_end_to_end.py on the full cell: within 1.5 U
-        # (3 sigma); the angle is a magnitude, noise only adds to it
-        assert abs(outputs["rDiameter"] - part.cylinder_inner_diameter) <= 1.5 * outputs["rDiameterU"]
-        assert abs(outputs["rAxisAngle"] - part.cylinder_tilt_deg) <= 1.5 * outputs["rAxisAngleU"]
-        # the thinnest of the ring's points: each point's thickness has U about 0.04 mm (k = 2), and the
-        # minimum of them lies below the truth by about 1.7 sigma, by 4 sigma at most
-        thinnest = part.ring_thickness - part.thinning
-        assert thinnest - 2 * stored["thickness_min"]["expanded"] < outputs["rThicknessMin"] < thinnest + 0.03
-    failed = {r["name"] for r in store.results(3) if r["passed"] is False}
-    assert failed == {"axis_angle", "thickness_min"}  # tilted 1.2 deg (tolerance 1), a 1.85 mm segment (2 -0.1)
+def _ran_to_done(result: dict) -> dict:
+    """The programme's outputs, once it is checked that the action ended with Done and nothing failed."""
+    assert result["done"] and not result["error"] and result["error_id"] == 0, result
+    assert result["plc_error"] is None and result["modbus_failures"] == 0, result
+    assert result["outputs"]["xGatewayAlive"] and not result["timed_out"]
+    return result["outputs"]
+
+
+def _calibration_done(result: dict, store: Store) -> None:
+    """What `gateway plc run` printed for the cell's first run, a calibration, and what is stored."""
+    outputs = _ran_to_done(result)
+    assert outputs["nRunId"] == 1 and store.run(1).status == "done"
+    assert outputs["nVerdict"] == 1 and 0 < outputs["rCalibResidualRms"] < 0.1  # robot repeatability 0.04 mm + noise
+
+
+def _part_done(result: dict, store: Store, run_id: int, world: str) -> dict:
+    """What `gateway plc run` printed for inspection `run_id` of the part of `world` (plan 1), against
+    the store and the simulated world's truth; returns the programme's outputs."""
+    outputs, part = _ran_to_done(result), load_world(world).part
+    assert outputs["nRunId"] == run_id and len(store.points(run_id)) == 48  # plan 1: every point
+    assert store.run(run_id).status == {1: "passed", 2: "failed", 3: "undecided"}[outputs["nVerdict"]]
+    assert (outputs["xPartOk"], outputs["xPartUndecided"]) == (outputs["nVerdict"] == 1, outputs["nVerdict"] == 3)
+    stored = {r["name"]: r for r in store.results(run_id)}
+    # the floats the ST decoded from the registers are the stored values (float32 on the wire)
+    for name, var in (("diameter", "rDiameter"), ("axis_angle", "rAxisAngle"), ("thickness_min", "rThicknessMin")):
+        assert outputs[var] == pytest.approx(stored[name]["actual"], rel=1e-6, abs=1e-6), name
+    for name, var in (("diameter", "rDiameterU"), ("axis_angle", "rAxisAngleU")):
+        assert outputs[var] == pytest.approx(stored[name]["expanded"], rel=1e-6), name
+    # against the simulated world's truth, as tests/test_end_to_end.py on the full cell: within 1.5 U
+    # (3 sigma); the angle is a magnitude, noise only adds to it
+    assert abs(outputs["rDiameter"] - part.cylinder_inner_diameter) <= 1.5 * outputs["rDiameterU"]
+    assert abs(outputs["rAxisAngle"] - part.cylinder_tilt_deg) <= 1.5 * outputs["rAxisAngleU"]
+    # the thinnest of the ring's points: each point's thickness has U about 0.04 mm (k = 2), and the
+    # minimum of them lies below the truth by about 1.7 sigma, by 4 sigma at most
+    thinnest = part.ring_thickness - part.thinning
+    assert thinnest - 2 * stored["thickness_min"]["expanded"] < outputs["rThicknessMin"] < thinnest + 0.03
+    return outputs
 
 
 async def test_refused_requests_end_with_the_gateways_error_id(tmp_path) -> None:
@@ -204,7 +207,7 @@ def test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_
         bad = _done(_plc_run(port, "--action", "11", "--plan", "1"))
         interrupted = _plc_run(port, "--action", "11", "--plan", "1")
         deadline = time.monotonic() + 300
-        while _points(db, 4) < 5:
+        while _points(db, 4) < 1:  # mid-run: the first point of run 4 is stored
             assert time.monotonic() < deadline and interrupted.poll() is None
             time.sleep(0.05)
         os.kill(gateway.pid, signal.SIGKILL)
@@ -220,9 +223,13 @@ def test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_
                                                                                    "ERR_PLC_TRANSFER", 0)
     assert killed["modbus_failures"] >= 1 and killed["outputs"]["nErrorID"] == ERR_PLC_TRANSFER
     with Store(db) as store:
-        _calibration_good_and_bad_part(calibration, good, bad, store)
-        assert len(store.points(2)) == len(store.points(3)) == 48  # plan 1, every point of both parts
-        assert store.run(4).status == "running"  # the gateway died before it could close the run
+        _calibration_done(calibration, store)
+        # the good part is not failed: passed, or undecided where a value's U reaches a limit (ISO 14253-1)
+        assert _part_done(good, store, 2, "default")["nVerdict"] in GOOD_PART
+        assert _part_done(bad, store, 3, "deviating")["nVerdict"] == 2
+        failed = {r["name"] for r in store.results(3) if r["passed"] is False}
+        assert failed == {"axis_angle", "thickness_min"}  # tilted 1.2 deg (tolerance 1), a 1.85 mm segment (2 -0.1)
+        assert store.run(4).status == "running" and len(store.points(4)) >= 1  # the gateway died mid-run
 
 
 def _done(proc: subprocess.Popen) -> dict:

@@ -54,3 +54,24 @@ async def test_io_mute_needs_the_modbus_backend(tmp_path):
         with pytest.raises(FaultError, match="io-mute needs"):
             await virtual.fault_injector.inject("io-mute")
         assert virtual.fault_injector.active == []
+
+
+async def test_deviating_part_seats_the_deviating_part_between_cycles_and_clear_brings_the_configured_one_back(
+        tmp_path):
+    from sim_devices.world import load_world
+
+    cell = demo_cell(tmp_path)
+    async with cell:
+        injector, world = cell.fault_injector, cell.devices.world
+        seated_first = world.T_table_part.copy()
+        answer = await injector.inject("deviating-part")
+        assert answer["until"] is None and injector.active == ["deviating-part"]  # until clear: a part stays
+        assert world.config.part == load_world("deviating").part
+        assert not (world.T_table_part == seated_first).all()  # seated by the line with its own placement error
+        await injector.inject("clear")
+        assert world.config.part == load_world("default").part and injector.active == []
+        cell.image.set("Busy", True)  # a cycle runs: the line does not change the part under the probe
+        with pytest.raises(FaultError, match="between cycles; the gateway is Busy"):
+            await injector.inject("deviating-part")
+        cell.image.set("Busy", False)
+        assert world.config.part == load_world("default").part and injector.active == []
