@@ -227,8 +227,10 @@ def test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_
         # the good part is not failed: passed, or undecided where a value's U reaches a limit (ISO 14253-1)
         assert _part_done(good, store, 2, "default")["nVerdict"] in GOOD_PART
         assert _part_done(bad, store, 3, "deviating")["nVerdict"] == 2
-        failed = {r["name"] for r in store.results(3) if r["passed"] is False}
-        assert failed == {"axis_angle", "thickness_min"}  # tilted 1.2 deg (tolerance 1), a 1.85 mm segment (2 -0.1)
+        verdicts = {r["name"]: r["verdict"] for r in store.results(3)}
+        assert (verdicts["axis_angle"], verdicts["diameter"]) == ("fail", "pass")  # tilted 1.2 deg (tolerance 1)
+        # the 1.85 mm segment against 2 -0.1: undecided when its thinnest point measures within U of 1.9
+        assert verdicts["thickness_min"] in ("fail", "undecided")
         assert store.run(4).status == "running" and len(store.points(4)) >= 1  # the gateway died mid-run
 
 
