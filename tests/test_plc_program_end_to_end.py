@@ -86,10 +86,11 @@ def _part_done(result: dict, store: Store, run_id: int, world: str) -> dict:
     # (3 sigma); the angle is a magnitude, noise only adds to it
     assert abs(outputs["rDiameter"] - part.cylinder_inner_diameter) <= 1.5 * outputs["rDiameterU"]
     assert abs(outputs["rAxisAngle"] - part.cylinder_tilt_deg) <= 1.5 * outputs["rAxisAngleU"]
-    # the thinnest of the ring's points: each point's thickness has U about 0.04 mm (k = 2), and the
-    # minimum of them lies below the truth by about 1.7 sigma, by 4 sigma at most
-    thinnest = part.ring_thickness - part.thinning
-    assert thinnest - 2 * stored["thickness_min"]["expanded"] < outputs["rThicknessMin"] < thinnest + 0.03
+    # the thinnest of the ring's 12 points: each point's thickness has U about 0.04 mm (k = 2); the minimum
+    # of the 12 on the good part lies about 1.6 sigma below the truth, 4 sigma (2 U) at most; of the 2
+    # points in the bad part's thin segment, one lies below truth + U but for 1 in 2000
+    thinnest, u = part.ring_thickness - part.thinning, stored["thickness_min"]["expanded"]
+    assert thinnest - 2 * u < outputs["rThicknessMin"] < thinnest + u
     return outputs
 
 
