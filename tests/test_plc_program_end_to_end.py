@@ -87,10 +87,11 @@ def _part_done(result: dict, store: Store, run_id: int, world: str) -> dict:
     assert abs(outputs["rDiameter"] - part.cylinder_inner_diameter) <= 1.5 * outputs["rDiameterU"]
     assert abs(outputs["rAxisAngle"] - part.cylinder_tilt_deg) <= 1.5 * outputs["rAxisAngleU"]
     # the thinnest of the ring's 12 points: each point's thickness has U about 0.04 mm (k = 2); the minimum
-    # of the 12 on the good part lies about 1.6 sigma below the truth, 4 sigma (2 U) at most; of the 2
-    # points in the bad part's thin segment, one lies below truth + U but for 1 in 2000
+    # of the 12 on the good part lies about 1.6 sigma below the truth (0.038 mm, sd 0.012 mm in 19 runs
+    # against gateway up, the lowest 0.071 mm), 5 sigma (2.5 U) at most; of the 2 points in the bad
+    # part's thin segment, one lies below truth + U but for 1 in 2000
     thinnest, u = part.ring_thickness - part.thinning, stored["thickness_min"]["expanded"]
-    assert thinnest - 2 * u < outputs["rThicknessMin"] < thinnest + u
+    assert thinnest - 2.5 * u < outputs["rThicknessMin"] < thinnest + u
     return outputs
 
 
