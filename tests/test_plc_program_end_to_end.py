@@ -1,6 +1,7 @@
 """The shipped line programme (plc_programs/iec61131), executed scan by scan by the ST interpreter,
-against the real gateway over Modbus TCP: calibration, a good and a bad part, refusals, a PLC-side
-timeout, the heartbeat, and (wall clock) `gateway plc run` against `gateway up`, killed mid-run.
+against the real gateway over Modbus TCP: calibration and a good part, refusals, a PLC-side
+timeout, the heartbeat, and (wall clock) `gateway plc run` processes against one `gateway up`
+process: calibration, a good and a bad part to Done, then an inspection with the gateway killed.
 
 In cell time the gateway's simulated cell runs in the same virtual-time loop as the interpreter:
 the programme's timers and the gateway's cycle share one clock.
@@ -192,7 +193,7 @@ def _paced_cell_config(tmp_path: Path) -> tuple[Path, int]:
 
 
 @pytest.mark.wall_clock  # `gateway up` and `gateway plc run` are processes of their own, in wall time
-@pytest.mark.timeout(900)  # four cycles, about 30 s of wall time idle; a loaded machine keeps a fraction of that
+@pytest.mark.timeout(900)  # four cycles: 24-29 s of wall time idle, 47-63 s beside two CPU burners
 def test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_it_killed(tmp_path) -> None:
     config, port = _paced_cell_config(tmp_path)
     db = tmp_path / "gateway.sqlite3"
