@@ -1,6 +1,7 @@
 """The shipped line programme (plc_programs/iec61131), executed scan by scan by the ST interpreter,
-against the real gateway over Modbus TCP: calibration, a good and a bad part, refusals, a PLC-side
-timeout, the heartbeat, and (wall clock) `gateway plc run` against `gateway up`, killed mid-run.
+against the real gateway over Modbus TCP: calibration and a good part, refusals, a PLC-side
+timeout, the heartbeat, and (wall clock) `gateway plc run` processes against one `gateway up`
+process: calibration, a good and a bad part to Done, then an inspection with the gateway killed.
 
 In cell time the gateway's simulated cell runs in the same virtual-time loop as the interpreter:
 the programme's timers and the gateway's cycle share one clock.
@@ -15,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -32,37 +34,66 @@ ERR_PLC_TIMEOUT, ERR_PLC_TRANSFER = 0xF001, 0xF002
 SHIPPED_CYCLE_TIMEOUT_S = 1860.0
 #: the timeout FB_GatewayAction had before: shorter than every cycle
 OLD_TIMEOUT_S = 120.0
+#: nVerdict of a good part: 1 pass, or 3 undecided (a value within its expanded uncertainty of a limit)
+GOOD_PART = (1, 3)
 
 
-@pytest.mark.timeout(600)  # 1180 s of cell time: about 40 s of wall time idle, several times that when loaded
-async def test_calibration_and_both_inspections_run_to_done_through_the_st_programme(tmp_path) -> None:
+@pytest.mark.timeout(600)  # 780 s of cell time: about 16 s of wall time idle, several times that when loaded
+async def test_calibration_and_a_good_part_run_to_done_through_the_st_programme(tmp_path) -> None:
+    # the bad part: test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_it_killed
     cell = demo_cell(tmp_path)
     async with cell:
         port = cell.config.plc.port
         calibration = await rehearse("127.0.0.1", port, 10, clock=cell.clock)
         good = await rehearse("127.0.0.1", port, 11, 1, clock=cell.clock)
-        cell.devices.world.replace_part(load_world("deviating"))
-        bad_part = cell.devices.world.config.part
-        bad = await rehearse("127.0.0.1", port, 11, 1, clock=cell.clock)
-        runs = {r.id: r for r in cell.store.runs()}
-
-    for result in (calibration, good, bad):
-        assert result.done and not result.error and result.error_id == 0 and result.plc_error is None, result
+        _calibration_done(calibration.as_json(), cell.store)
+        outputs = _part_done(good.as_json(), cell.store, 2, "default")
+        assert (outputs["nVerdict"], outputs["xPartOk"]) == (1, True)  # one loop, one seed: the same every run
+        assert cell.store.run(2).status == "passed"
+    for result in (calibration, good):
         assert OLD_TIMEOUT_S < result.cell_time_s < SHIPPED_CYCLE_TIMEOUT_S  # T#120S would have given up
-        assert result.outputs["xGatewayAlive"] and result.modbus_failures == 0
         assert result.scans >= result.cell_time_s / 0.01 - 1  # a scan every 10 ms of cell time
-    c, g, b = (r.outputs for r in (calibration, good, bad))
-    assert [c["nRunId"], g["nRunId"], b["nRunId"]] == [1, 2, 3]
-    assert [runs[i].status for i in (1, 2, 3)] == ["done", "passed", "failed"]
-    assert (c["nVerdict"], g["nVerdict"], b["nVerdict"]) == (1, 1, 2)
-    assert (g["xPartOk"], b["xPartOk"]) == (True, False)
-    assert 0 < c["rCalibResidualRms"] < 0.1  # robot repeatability 0.04 mm + tracker noise
-    # the floats the ST decoded from the registers, against the simulated world's truth
-    assert g["rDiameter"] == pytest.approx(60.0, abs=0.02)
-    assert g["rAxisAngle"] < 0.1 and g["rThicknessMin"] == pytest.approx(2.0, abs=0.05)
-    assert b["rDiameter"] == pytest.approx(bad_part.cylinder_inner_diameter, abs=0.02)
-    assert b["rAxisAngle"] == pytest.approx(bad_part.cylinder_tilt_deg, abs=0.1)
-    assert b["rThicknessMin"] == pytest.approx(bad_part.ring_thickness - bad_part.thinning, abs=0.05)
+
+
+def _ran_to_done(result: dict) -> dict:
+    """The programme's outputs, once it is checked that the action ended with Done and nothing failed."""
+    assert result["done"] and not result["error"] and result["error_id"] == 0, result
+    assert result["plc_error"] is None and result["modbus_failures"] == 0, result
+    assert result["outputs"]["xGatewayAlive"] and not result["timed_out"]
+    return result["outputs"]
+
+
+def _calibration_done(result: dict, store: Store) -> None:
+    """What `gateway plc run` printed for the cell's first run, a calibration, and what is stored."""
+    outputs = _ran_to_done(result)
+    assert outputs["nRunId"] == 1 and store.run(1).status == "done"
+    assert outputs["nVerdict"] == 1 and 0 < outputs["rCalibResidualRms"] < 0.1  # robot repeatability 0.04 mm + noise
+
+
+def _part_done(result: dict, store: Store, run_id: int, world: str) -> dict:
+    """What `gateway plc run` printed for inspection `run_id` of the part of `world` (plan 1), against
+    the store and the simulated world's truth; returns the programme's outputs."""
+    outputs, part = _ran_to_done(result), load_world(world).part
+    assert outputs["nRunId"] == run_id and len(store.points(run_id)) == 48  # plan 1: every point
+    assert store.run(run_id).status == {1: "passed", 2: "failed", 3: "undecided"}[outputs["nVerdict"]]
+    assert (outputs["xPartOk"], outputs["xPartUndecided"]) == (outputs["nVerdict"] == 1, outputs["nVerdict"] == 3)
+    stored = {r["name"]: r for r in store.results(run_id)}
+    # the floats the ST decoded from the registers are the stored values (float32 on the wire)
+    for name, var in (("diameter", "rDiameter"), ("axis_angle", "rAxisAngle"), ("thickness_min", "rThicknessMin")):
+        assert outputs[var] == pytest.approx(stored[name]["actual"], rel=1e-6, abs=1e-6), name
+    for name, var in (("diameter", "rDiameterU"), ("axis_angle", "rAxisAngleU")):
+        assert outputs[var] == pytest.approx(stored[name]["expanded"], rel=1e-6), name
+    # against the simulated world's truth, as tests/test_end_to_end.py on the full cell: within 1.5 U
+    # (3 sigma); the angle is a magnitude, noise only adds to it
+    assert abs(outputs["rDiameter"] - part.cylinder_inner_diameter) <= 1.5 * outputs["rDiameterU"]
+    assert abs(outputs["rAxisAngle"] - part.cylinder_tilt_deg) <= 1.5 * outputs["rAxisAngleU"]
+    # the thinnest of the ring's 12 points: each point's thickness has U about 0.04 mm (k = 2); the minimum
+    # of the 12 on the good part lies about 1.6 sigma below the truth (0.038 mm, sd 0.012 mm in 19 runs
+    # against gateway up, the lowest 0.071 mm), 5 sigma (2.5 U) at most; of the 2 points in the bad
+    # part's thin segment, one lies below truth + U but for 1 in 2000
+    thinnest, u = part.ring_thickness - part.thinning, stored["thickness_min"]["expanded"]
+    assert thinnest - 2.5 * u < outputs["rThicknessMin"] < thinnest + u
+    return outputs
 
 
 async def test_refused_requests_end_with_the_gateways_error_id(tmp_path) -> None:
@@ -145,24 +176,46 @@ def _finish(proc: subprocess.Popen, timeout: float) -> tuple[int, dict]:
     return proc.returncode, json.loads(out)
 
 
+def _paced_cell_config(tmp_path: Path) -> tuple[Path, int]:
+    """tests.test_end_to_end's `gateway up` configuration, as fast as the simulated cell computes
+    (docs/plc-runtime.md, "Against `gateway up`"): paced x100, which it reaches only while
+    quiescent; the Automation Interface lines in-process ([io] backend "virtual") instead of its
+    Modbus I/O module polled every 2-10 ms of cell time (that link is tested by the other
+    end-to-end tests); no idle disconnect, as 60 cell seconds are 0.6 s of wall time at x100."""
+    config, port = _config_file(tmp_path)
+    text = config.read_text()
+    for old, new in (("time_scale = 50.0", "time_scale = 100.0"), ('backend = "modbus"', 'backend = "virtual"'),
+                     ("idle_timeout_s = 60.0", "idle_timeout_s = 0.0")):
+        assert old in text
+        text = text.replace(old, new)
+    config.write_text(text)
+    return config, port
+
+
 @pytest.mark.wall_clock  # `gateway up` and `gateway plc run` are processes of their own, in wall time
-@pytest.mark.timeout(600)  # a calibration in wall time at x50: on a loaded machine the cell keeps about x15
-def test_gateway_plc_run_against_gateway_up_and_a_gateway_killed_mid_run(tmp_path) -> None:
-    config, port = _config_file(tmp_path)  # the built-in cell paced at 50 cell seconds per wall second
+@pytest.mark.timeout(900)  # four cycles: 24-29 s of wall time idle, 47-63 s beside two CPU burners
+def test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_it_killed(tmp_path) -> None:
+    config, port = _paced_cell_config(tmp_path)
     db = tmp_path / "gateway.sqlite3"
     gateway = _start_gateway(config)
     interrupted = None
     try:
-        rc, calibration = _finish(_plc_run(port, "--action", "10"), 300)
-        assert rc == 0 and calibration["done"] and calibration["outputs"]["nRunId"] == 1, calibration
+        calibration = _done(_plc_run(port, "--action", "10"))
+        good = _done(_plc_run(port, "--action", "11", "--plan", "1"))
+        # the line seats the deviating part (SPEC 6.2) in the running cell, between two cycles
+        seated = subprocess.run([sys.executable, "-m", "gateway", "sim", "fault", "deviating-part",
+                                 "--config", str(config), "--timeout", "60"],
+                                capture_output=True, text=True, timeout=120)
+        assert seated.returncode == 0 and json.loads(seated.stdout)["kind"] == "deviating-part", seated.stderr
+        bad = _done(_plc_run(port, "--action", "11", "--plan", "1"))
         interrupted = _plc_run(port, "--action", "11", "--plan", "1")
-        deadline = time.monotonic() + 120
-        while _points(db, 2) < 5:
+        deadline = time.monotonic() + 300
+        while _points(db, 4) < 1:  # mid-run: the first point of run 4 is stored
             assert time.monotonic() < deadline and interrupted.poll() is None
             time.sleep(0.05)
         os.kill(gateway.pid, signal.SIGKILL)
         gateway.wait(timeout=30)
-        rc, killed = _finish(interrupted, 60)
+        rc, killed = _finish(interrupted, 120)
     finally:
         if gateway.poll() is None:
             gateway.kill()
@@ -173,4 +226,18 @@ def test_gateway_plc_run_against_gateway_up_and_a_gateway_killed_mid_run(tmp_pat
                                                                                    "ERR_PLC_TRANSFER", 0)
     assert killed["modbus_failures"] >= 1 and killed["outputs"]["nErrorID"] == ERR_PLC_TRANSFER
     with Store(db) as store:
-        assert store.run(2).status == "running"  # the gateway died before it could close the run
+        _calibration_done(calibration, store)
+        # the good part is not failed: passed, or undecided where a value's U reaches a limit (ISO 14253-1)
+        assert _part_done(good, store, 2, "default")["nVerdict"] in GOOD_PART
+        assert _part_done(bad, store, 3, "deviating")["nVerdict"] == 2
+        verdicts = {r["name"]: r["verdict"] for r in store.results(3)}
+        assert (verdicts["axis_angle"], verdicts["diameter"]) == ("fail", "pass")  # tilted 1.2 deg (tolerance 1)
+        # the 1.85 mm segment against 2 -0.1: undecided when its thinnest point measures within U of 1.9
+        assert verdicts["thickness_min"] in ("fail", "undecided")
+        assert store.run(4).status == "running" and len(store.points(4)) >= 1  # the gateway died mid-run
+
+
+def _done(proc: subprocess.Popen) -> dict:
+    rc, result = _finish(proc, 600)
+    assert rc == 0, result
+    return result
