@@ -41,7 +41,7 @@ from runtime.errors import GatewayError
 
 if TYPE_CHECKING:
     from gateway.cell import Cell
-    from sim_devices.world import World
+    from gateway.simulated_cell import SimulatedDevices
 
 log = logging.getLogger(__name__)
 
@@ -232,20 +232,18 @@ class FaultInjector:
             sim.robot.ignore_halt = True
             return lambda: setattr(sim.robot, "ignore_halt", False)
         if kind == "deviating-part":
-            return self._seat_deviating_part(sim.world)
+            assert devices is not None  # sim is devices.sim
+            return self._seat_deviating_part(devices)
         raise FaultError(f"fault kind {kind!r} has no effect defined")  # pragma: no cover - FAULT_KINDS is closed
 
-    def _seat_deviating_part(self, world: World) -> Callable[[], None]:
+    def _seat_deviating_part(self, devices: SimulatedDevices) -> Callable[[], None]:
         """The line changes the part on the table (between cycles only: never under the probe)."""
-        from sim_devices.world import load_world
-
-        configured = world.config
-        world.replace_part(load_world("deviating"))
+        configured = devices.seat_part("deviating")
 
         def seat_configured_part() -> None:
             if self.cell.image.get("Busy"):
                 log.warning("the configured part comes back while the gateway is Busy (the cycle measures both)")
-            world.replace_part(configured)
+            devices.seat_part_of(configured)
         return seat_configured_part
 
     def _crash_task(self) -> str:

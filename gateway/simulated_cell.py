@@ -101,6 +101,21 @@ class SimulatedDevices:
         """The in-process Automation Interface (the virtual I/O backend's device), once started."""
         return None if self.sim is None else self.sim.interface
 
+    def seat_part(self, world: str) -> WorldConfig:
+        """The line seats the part of world `world` (a name or a TOML file) on the table, with a new placement
+        draw; returns the part's configuration it replaced (give it back to `seat_part_of` to restore it)."""
+        if self.sim is None:
+            raise RuntimeError("no simulated world is running")
+        replaced = self.sim.world.config
+        self.sim.world.replace_part(load_world(world))
+        return replaced
+
+    def seat_part_of(self, config: WorldConfig) -> None:
+        """The line seats the part of a world configuration (one `seat_part` returned)."""
+        if self.sim is None:
+            raise RuntimeError("no simulated world is running")
+        self.sim.world.replace_part(config)
+
     def tmac_pose(self, cell_time: float) -> NDArray[np.float64] | None:
         """Target source of the simulated tracker: the world's true T-Mac pose (None before start)."""
         return None if self.sim is None else self.sim.world.tmac_pose(cell_time)
