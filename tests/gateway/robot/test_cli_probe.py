@@ -59,7 +59,7 @@ def test_probe_surface_offset_is_unbiased_over_30_probes(capsys):
     for k in range(30):
         angle = 2 * math.pi * k / 30
         code = main(["robot", "probe", "--x", f"{230 * math.cos(angle):.3f}", "--y", f"{230 * math.sin(angle):.3f}",
-                     "--z", "0", "--approach=-z", "--io", "virtual", "--tracker-mode", "precise", "--seed", str(k)])
+                     "--z", "0", "--approach=-z", "--io", "virtual", "--tracker-mode", "standard", "--seed", str(k)])
         doc = json.loads(capsys.readouterr().out)
         assert code == 0 and doc["touched"] and doc["ground_truth"]["surface"] == "table"
         offsets.append(doc["measured_surface_offset_mm"])
@@ -68,6 +68,9 @@ def test_probe_surface_offset_is_unbiased_over_30_probes(capsys):
     mean = sum(offsets) / len(offsets)
     std = math.sqrt(sum((o - mean) ** 2 for o in offsets) / (len(offsets) - 1))
     standard_error = std / math.sqrt(len(offsets))
+    resting_mean = sum(resting) / len(resting)
+    print(f"30 probes: surface offset mean {mean:+.4f} mm, standard error {standard_error:.4f} mm, "
+          f"t = {mean / standard_error:+.2f}; resting centres {resting_mean:+.4f} mm")
     assert abs(mean) < 3 * standard_error, (mean, standard_error)
     resting_mean = sum(resting) / len(resting)
     assert resting_mean < -3 * standard_error  # the uncorrected centres are biased into the surface
