@@ -17,6 +17,9 @@ def metrics_cell_text(metrics_port: int, store) -> str:
     return (default_config_text()
             .replace('path = "gateway.sqlite3"', f'path = "{store}"')
             .replace("rate_hz = 250.0", "rate_hz = 20.0")  # every frame costs CPU; the points are stationary
+            # the Automation Interface lines in-process: the Modbus I/O module's 2 ms polls are most of a
+            # calibration's CPU (the metrics, not the I/O module, are under test here)
+            .replace('backend = "modbus"', 'backend = "virtual"')
             .replace("port = 5020", f"port = {free_tcp_port()}")
             .replace("port = 5021", f"port = {free_tcp_port()}")
             .replace("port = 54600", f"port = {free_tcp_port()}")

@@ -2,7 +2,7 @@
 is marked aborted; the PLC sees Error, ErrorID 320 and the interrupted RunId until it acknowledges;
 `gateway sim fault` rehearses a fault on the running cell from another process.
 
-The gateway runs in its own process (paced virtual time x50); the line PLC here runs in wall time.
+The gateway runs in its own process (paced virtual time x100, virtual I/O); the line PLC here runs in wall time.
 """
 
 from __future__ import annotations
@@ -22,7 +22,8 @@ from runtime.clock import Clock
 from sim_devices.line_plc import SimLinePlc
 from sim_devices.line_plc import addresses as addr
 from tests.conftest import free_tcp_port
-from tests.test_end_to_end import _config_file, _points, _start_gateway
+from tests.test_end_to_end import _points, _start_gateway
+from tests.test_plc_program_end_to_end import _paced_cell_config
 
 
 def sim_fault(config, *args: str, timeout: str = "10") -> subprocess.CompletedProcess:
@@ -56,9 +57,9 @@ def stop(proc: subprocess.Popen) -> str:
 @pytest.mark.timeout(600)  # two gateway processes, a calibration and an inspection: minutes on a loaded machine
 @pytest.mark.wall_clock
 async def test_restart_mid_run_is_reported_until_acknowledged_and_faults_rehearse_from_the_cli(tmp_path) -> None:
-    config, port = _config_file(tmp_path)
-    # paced x100 (the PLC here waits in wall time): an inspection lasts seconds, time enough to kill it mid-run
-    config.write_text(config.read_text().replace("time_scale = 50.0", "time_scale = 100.0"))
+    # paced x100 with the Automation Interface lines in-process (the PLC here waits in wall time): an
+    # inspection lasts seconds, time enough to kill it mid-run
+    config, port = _paced_cell_config(tmp_path)
     db = tmp_path / "gateway.sqlite3"
     proc = _start_gateway(config)
     try:
