@@ -36,6 +36,8 @@ SHIPPED_CYCLE_TIMEOUT_S = 1860.0
 OLD_TIMEOUT_S = 120.0
 #: nVerdict of a good part: 1 pass, or 3 undecided (a value within its expanded uncertainty of a limit)
 GOOD_PART = (1, 3)
+#: nVerdict of the part with deviations: failed (2), or undecided (3) within U of the limits
+BAD_PART = (2, 3)
 
 
 @pytest.mark.timeout(600)  # 780 s of cell time: about 16 s of wall time idle, several times that when loaded
@@ -70,9 +72,10 @@ def _calibration_done(result: dict, store: Store) -> None:
     assert outputs["nVerdict"] == 1 and 0 < outputs["rCalibResidualRms"] < 0.1  # robot repeatability 0.04 mm + noise
 
 
-def _part_done(result: dict, store: Store, run_id: int, world: str) -> dict:
+def _part_done(result: dict, store: Store, run_id: int, world: str, within_u: float = 1.5) -> dict:
     """What `gateway plc run` printed for inspection `run_id` of the part of `world` (plan 1), against
-    the store and the simulated world's truth; returns the programme's outputs."""
+    the store and the simulated world's truth (diameter and axis angle within `within_u` U); returns the
+    programme's outputs."""
     outputs, part = _ran_to_done(result), load_world(world).part
     assert outputs["nRunId"] == run_id and len(store.points(run_id)) == 48  # plan 1: every point
     assert store.run(run_id).status == {1: "passed", 2: "failed", 3: "undecided"}[outputs["nVerdict"]]
@@ -84,9 +87,11 @@ def _part_done(result: dict, store: Store, run_id: int, world: str) -> dict:
     for name, var in (("diameter", "rDiameterU"), ("axis_angle", "rAxisAngleU")):
         assert outputs[var] == pytest.approx(stored[name]["expanded"], rel=1e-6), name
     # against the simulated world's truth, as tests/test_end_to_end.py on the full cell: within 1.5 U
-    # (3 sigma); the angle is a magnitude, noise only adds to it
-    assert abs(outputs["rDiameter"] - part.cylinder_inner_diameter) <= 1.5 * outputs["rDiameterU"]
-    assert abs(outputs["rAxisAngle"] - part.cylinder_tilt_deg) <= 1.5 * outputs["rAxisAngleU"]
+    # (3 sigma) in the same loop (one seeded draw); against a `gateway up` process every run is a new
+    # draw (the wall-time PLC starts each cycle at another cell time), so there 2 U (4 sigma) keeps the
+    # test from failing on the tail of the noise; the angle is a magnitude, noise only adds to it
+    assert abs(outputs["rDiameter"] - part.cylinder_inner_diameter) <= within_u * outputs["rDiameterU"]
+    assert abs(outputs["rAxisAngle"] - part.cylinder_tilt_deg) <= within_u * outputs["rAxisAngleU"]
     # the thinnest of the ring's 12 points: each point's thickness has U about 0.04 mm (k = 2); the minimum
     # of the 12 on the good part lies about 1.6 sigma below the truth (0.038 mm, sd 0.012 mm in 19 runs
     # against gateway up, the lowest 0.071 mm), 5 sigma (2.5 U) at most; of the 2 points in the bad
@@ -228,10 +233,13 @@ def test_gateway_plc_run_drives_both_inspections_against_gateway_up_and_reports_
     with Store(db) as store:
         _calibration_done(calibration, store)
         # the good part is not failed: passed, or undecided where a value's U reaches a limit (ISO 14253-1)
-        assert _part_done(good, store, 2, "default")["nVerdict"] in GOOD_PART
-        assert _part_done(bad, store, 3, "deviating")["nVerdict"] == 2
+        assert _part_done(good, store, 2, "default", within_u=2.0)["nVerdict"] in GOOD_PART
+        # the bad part is not passed: failed, or undecided where every deviating value measures within U of
+        # its limit (its values against the truth: _part_done)
+        assert _part_done(bad, store, 3, "deviating", within_u=2.0)["nVerdict"] in BAD_PART
         verdicts = {r["name"]: r["verdict"] for r in store.results(3)}
-        assert (verdicts["axis_angle"], verdicts["diameter"]) == ("fail", "pass")  # tilted 1.2 deg (tolerance 1)
+        # tilted 1.2 deg against at most 1 deg: fail, or undecided when it measures within U of 1 deg
+        assert verdicts["axis_angle"] in ("fail", "undecided") and verdicts["diameter"] == "pass"
         # the 1.85 mm segment against 2 -0.1: undecided when its thinnest point measures within U of 1.9
         assert verdicts["thickness_min"] in ("fail", "undecided")
         assert store.run(4).status == "running" and len(store.points(4)) >= 1  # the gateway died mid-run
