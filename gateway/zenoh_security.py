@@ -135,16 +135,16 @@ def router_endpoints(config: CellConfig, listen: tuple[str, ...] | None = None) 
                           extra=_extra(config, router=True))
 
 
-def gateway_endpoints(config: CellConfig) -> ZenohEndpoints:
-    """The gateway's session: a client of the router, with its own certificate under TLS."""
-    return ZenohEndpoints(mode="client", connect=(config.tracker.endpoint,), extra=_extra(config, router=False))
-
-
 def client_endpoints(config: CellConfig, identity: tuple[str, str] | None = None) -> ZenohEndpoints:
-    """Another client of the cell's router (a tool such as `gateway tracker`): under TLS it presents
-    `identity` (certificate, private key), by default the gateway's own ([zenoh.tls] certificate)."""
+    """A client of the cell's router (the gateway, or a tool such as `gateway tracker`): under TLS it
+    presents `identity` (certificate, private key), by default the gateway's own ([zenoh.tls] certificate)."""
     return ZenohEndpoints(mode="client", connect=(config.tracker.endpoint,),
                           extra=_extra(config, router=False, identity=identity))
+
+
+def gateway_endpoints(config: CellConfig) -> ZenohEndpoints:
+    """The gateway's session: a client of the router, with its own certificate under TLS."""
+    return client_endpoints(config)
 
 
 #: The [zenoh.tls] certificate and key of each role a tool of the cell may connect as.
