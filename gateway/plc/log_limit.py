@@ -11,6 +11,10 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gateway.plc.events import EventLog
 
 
 @dataclass
@@ -50,3 +54,16 @@ class RateLimitedLog:
         """Occurrences of `key` left out of the log since its last line."""
         window = self._windows.get(key)
         return 0 if window is None else window.suppressed
+
+
+class RateLimitedEvents:
+    """Every event recorded in the event log; its log line at most once per kind and interval."""
+
+    def __init__(self, events: EventLog, logger: logging.Logger, interval_s: float = 10.0) -> None:
+        self.events = events
+        self.log = RateLimitedLog(logger, events.now, interval_s)
+
+    def record(self, kind: str, message: str, level: int = logging.WARNING, **fields: Any) -> None:
+        """Record an event (never logged by the event log itself); log "kind: message fields" rate-limited."""
+        self.events.record(kind, message, level=level, log=False, **fields)
+        self.log.log(kind, level, f"{kind}: {message} {fields or ''}".rstrip())

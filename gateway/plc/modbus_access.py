@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from gateway.plc.events import EventLog
-from gateway.plc.log_limit import RateLimitedLog
+from gateway.plc.log_limit import RateLimitedEvents
 from runtime.errors import ConfigError
 
 Network = ipaddress.IPv4Network | ipaddress.IPv6Network
@@ -105,7 +105,7 @@ class ConnectionGuard:
         self.policy = policy
         self.events = events
         self.server_name = server_name
-        self.log = RateLimitedLog(_log, events.now)
+        self._recorder = RateLimitedEvents(events, _log)
         self.connections: list[GuardedConnection] = []
         #: Counters for diagnostics and the benchmark.
         self.refused = 0
@@ -113,8 +113,7 @@ class ConnectionGuard:
 
     def record(self, kind: str, message: str, level: int = logging.WARNING, **fields: Any) -> None:
         """Record an event; its log line at most once per kind and interval."""
-        self.events.record(kind, message, level=level, log=False, **fields)
-        self.log.log(kind, level, f"{kind}: {message} {fields or ''}".rstrip())
+        self._recorder.record(kind, message, level, **fields)
 
     def admit(self, connection: GuardedConnection, address: Address | None) -> bool:
         """Admit a new connection (True) or refuse it (False: the caller closes it at once)."""

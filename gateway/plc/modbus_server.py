@@ -32,7 +32,7 @@ from gateway.plc.accept_errors import AcceptErrorWatch
 from gateway.plc.events import EventLog
 from gateway.plc.handshake import Handshake
 from gateway.plc.image import RegisterImage
-from gateway.plc.log_limit import RateLimitedLog
+from gateway.plc.log_limit import RateLimitedEvents
 from gateway.plc.modbus_access import AccessPolicy, ConnectionGuard, parse_networks
 from gateway.plc.modbus_guard import GuardedModbusServer
 from gateway.plc.modbus_tls import TlsSettings, server_context
@@ -70,7 +70,7 @@ class ModbusFrontEnd:
         self.image = image
         self.handshake = handshake
         self.events = events
-        self._log = RateLimitedLog(logging.getLogger("gateway.plc"), events.now)
+        self._recorder = RateLimitedEvents(events, logging.getLogger("gateway.plc"))
         self.unit_id = unit_id
         #: Requests served (reads and writes), for diagnostics.
         self.requests = 0
@@ -106,8 +106,7 @@ class ModbusFrontEnd:
 
     def _record_refusal(self, reason: str, **fields) -> None:
         """A `modbus_refused` event; its log line at most once per 10 s (cell time) with a count."""
-        self.events.record("modbus_refused", reason, level=logging.WARNING, log=False, **fields)
-        self._log.log("modbus_refused", logging.WARNING, f"modbus_refused: {reason} {fields}")
+        self._recorder.record("modbus_refused", reason, logging.WARNING, **fields)
 
     async def on_access(self, function_code: int, start_address: int, address: int, count: int,
                         registers: list[int], values: list[int] | list[bool] | None) -> ExcCodes | None:

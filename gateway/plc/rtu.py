@@ -38,7 +38,7 @@ from typing import Any
 from pymodbus.framer import FramerType
 from pymodbus.server import ModbusSerialServer
 
-from gateway.plc.log_limit import RateLimitedLog
+from gateway.plc.log_limit import RateLimitedEvents
 from gateway.plc.modbus_conformance import ILLEGAL_FUNCTION, RULES, Screened
 from gateway.plc.modbus_requests import ScreenedRequestHandler
 from gateway.plc.modbus_server import ModbusFrontEnd
@@ -259,7 +259,7 @@ class GuardedSerialServer(ModbusSerialServer):
         self.front_end = front_end
         self.port = s.port
         self.silence = silence_s(s.baudrate)
-        self._log = RateLimitedLog(logging.getLogger("gateway.plc"), front_end.events.now)
+        self._recorder = RateLimitedEvents(front_end.events, logging.getLogger("gateway.plc"))
         #: Frames with a right CRC, those for other slaves among them, and discarded runs of bytes.
         self.frames = self.other_units = self.discarded = 0
         self.handler: RtuRequestHandler | None = None
@@ -271,8 +271,7 @@ class GuardedSerialServer(ModbusSerialServer):
 
     def record(self, kind: str, message: str, level: int = logging.WARNING, **fields: Any) -> None:
         """Record an event; its log line at most once per kind and 10 s (cell time), with a count."""
-        self.front_end.events.record(kind, message, level=level, log=False, **fields)
-        self._log.log(kind, level, f"{kind}: {message} {fields or ''}".rstrip())
+        self._recorder.record(kind, message, level, **fields)
 
 
 class PlcRtuSlave:
